@@ -1,0 +1,66 @@
+"""Command line: ``membrane-fem run SCENE [--set key=value ...] --out DIR``.
+
+Exit codes: 0 finished; 2 bad input (scene, mesh, output folder); 3 the run stopped (failed
+solve, non-finite values, inverted element) after writing its last good state.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="membrane-fem", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a scene (a TOML file or a shipped scene name)")
+    run.add_argument("scene", help="scene file, or relax | growth | collapse")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scene key (TOML value), repeatable")
+    run.add_argument("--out", required=True, type=Path, help="output folder")
+    run.add_argument("--overwrite", action="store_true", help="replace a non-empty --out")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sub.add_parser("scenes", help="list the shipped scenes")
+    args, petsc_args = parser.parse_known_args(argv)
+    # Anything else must be PETSc options: "-name [value]" pairs (e.g. -mf_stokes_ksp_view).
+    if petsc_args and not petsc_args[0].startswith("-"):
+        parser.error(f"unrecognised arguments: {' '.join(petsc_args)}")
+
+    from membrane_fem import _backend
+
+    _backend.init_petsc(["membrane-fem", *petsc_args])  # PETSc options, e.g. -mf_stokes_ksp_view
+    from mpi4py import MPI
+
+    from meshes.check import MeshError
+    from membrane_fem import scene as sc
+    from membrane_fem.log import get_logger
+    from membrane_fem.output import OutputError, prepare_folder
+    from membrane_fem.run import RunFailure, Simulation
+
+    log = get_logger()
+    comm = MPI.COMM_WORLD
+    if args.command == "scenes":
+        if comm.rank == 0:
+            for p in sorted(sc.SHIPPED.glob("*.toml")):
+                print(f"{p.stem:10s} {p.read_text().splitlines()[0].lstrip('# ')}")
+        return 0
+    try:
+        scene = sc.load(args.scene, sc.parse_set(args.set))
+        out = prepare_folder(comm, args.out, args.overwrite)
+        sim = Simulation(scene, comm)
+    except (sc.SceneError, MeshError, OutputError, ValueError) as e:
+        log.error("error: %s", e)
+        return 2
+    log.info("scene %s: Gamma = %g, %d vertices, dt = %g, %d steps, %d rank(s) -> %s",
+             scene["name"], scene["gamma"], sim.mesh.topology.index_map(0).size_global,
+             sim.dt, sim.nsteps, comm.size, out)
+    try:
+        sim.run(out, progress=not args.no_progress)
+    except RunFailure:
+        return 3
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

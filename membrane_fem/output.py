@@ -1,0 +1,134 @@
+"""Run output: folder policy, timeseries.csv, VTX shape series, scene.toml, meta.json, status.json.
+
+Only rank 0 writes the text files. ``status.json`` says ``running`` while a run is in progress and
+``finished`` or ``failed`` (with the cause) at the end, so a partial folder is never mistaken for
+a result. The CSV is flushed every row: a crash loses at most the step in progress.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from mpi4py import MPI
+
+
+class OutputError(RuntimeError):
+    """The output folder cannot be used."""
+
+
+def prepare_folder(comm: MPI.Comm, out: str | Path, overwrite: bool) -> Path:
+    """Create ``out`` (rank 0); refuse a non-empty folder unless ``overwrite``."""
+    out = Path(out)
+    err = None
+    if comm.rank == 0:
+        try:
+            if out.exists() and not out.is_dir():
+                raise OutputError(f"output path {out} exists and is not a folder")
+            if out.is_dir() and any(out.iterdir()):
+                if not overwrite:
+                    raise OutputError(f"output folder {out} exists and is not empty; pass "
+                                      "--overwrite to replace it")
+                shutil.rmtree(out)
+            out.mkdir(parents=True, exist_ok=True)
+            probe = out / ".write_test"
+            probe.write_text("ok")
+            probe.unlink()
+        except OutputError as e:
+            err = str(e)
+        except OSError as e:
+            err = f"cannot write to output folder {out}: {e.strerror or e}"
+    err = comm.bcast(err, root=0)
+    if err:
+        raise OutputError(err)
+    return out
+
+
+def versions() -> dict[str, str]:
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for dist in ("membrane-fem", "fenics-dolfinx", "dolfinx-solver-real", "fenics-ufl",
+                 "fenics-basix", "fenics-ffcx", "petsc4py", "mpi4py", "numpy", "scipy", "gmsh"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            pass
+    import dolfinx
+
+    out["dolfinx"] = dolfinx.__version__
+    return out
+
+
+def git_hash() -> str:
+    here = Path(__file__).resolve().parent
+    try:
+        r = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True,
+                           text=True, timeout=10)
+        if r.returncode == 0:
+            dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain"],
+                                   capture_output=True, text=True, timeout=10).stdout.strip()
+            return r.stdout.strip() + ("-dirty" if dirty else "")
+    except (OSError, subprocess.TimeoutExpired):
+        pass
+    return "unknown"
+
+
+class RunOutput:
+    """Writer for one run folder."""
+
+    def __init__(self, comm: MPI.Comm, folder: Path, scene: dict[str, Any], columns: list[str]):
+        self.comm = comm
+        self.folder = folder
+        self.columns = columns
+        self._csv = None
+        self._writer = None
+        self.meta: dict[str, Any] = {}
+        if comm.rank == 0:
+            from membrane_fem.scene import dumps
+
+            (folder / "scene.toml").write_text(dumps(scene))
+            self.meta = {
+                "scene": scene.get("name", "scene"),
+                "command": " ".join(sys.argv),
+                "ranks": comm.size,
+                "git": git_hash(),
+                "versions": versions(),
+                "host": platform.node(),
+                "started": datetime.datetime.now().isoformat(timespec="seconds"),
+            }
+            self._write_json("meta.json", self.meta)
+            self.status("running")
+            self._csv = open(folder / "timeseries.csv", "w", newline="")
+            self._writer = csv.writer(self._csv)
+            self._writer.writerow(columns)
+            self._csv.flush()
+
+    def _write_json(self, name: str, data: dict) -> None:
+        tmp = self.folder / (name + ".tmp")
+        tmp.write_text(json.dumps(data, indent=2) + "\n")
+        os.replace(tmp, self.folder / name)
+
+    def row(self, values: dict[str, float]) -> None:
+        if self._writer is not None:
+            self._writer.writerow([repr(float(values.get(c, float("nan")))) for c in self.columns])
+            self._csv.flush()
+
+    def status(self, state: str, **info: Any) -> None:
+        if self.comm.rank == 0:
+            data = {"status": state, "time": datetime.datetime.now().isoformat(timespec="seconds")}
+            data.update(info)
+            self._write_json("status.json", data)
+
+    def close(self) -> None:
+        if self._csv is not None:
+            self._csv.close()
+            self._csv = None

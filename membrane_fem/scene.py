@@ -1,0 +1,199 @@
+"""Scenes: TOML files of run parameters, validated on load with clear messages.
+
+Units: lengths in R (rest radius), time in t_c = mu R^2 / kappa_b, energies in kappa_b. Keys are
+grouped by physical term. ``--set key=value`` overrides any key (value parsed as TOML).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, Callable
+
+SHIPPED = Path(__file__).parent / "scenes"
+
+
+class SceneError(ValueError):
+    """An invalid scene: unknown key, wrong type, or out-of-range value."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Key:
+    kind: type
+    default: Any = None
+    check: Callable[[Any], bool] | None = None
+    rule: str = ""
+    choices: tuple | None = None
+    doc: str = ""
+
+
+def _finite_nonneg(x: float) -> bool:
+    return math.isfinite(x) and x >= 0.0
+
+
+def _finite_pos(x: float) -> bool:
+    return math.isfinite(x) and x > 0.0
+
+
+REQUIRED = object()
+
+#: Every key a scene may have. ``None`` default: computed (see :func:`resolve`).
+KEYS: dict[str, Key] = {
+    "name": Key(str, "scene", doc="label written to meta.json"),
+    "gamma": Key(float, REQUIRED, _finite_nonneg, "a finite number >= 0",
+                 doc="Gamma = [p] R^3 / (16 pi kappa_b)"),
+    "mesh.vertices": Key(int, 800, lambda n: 50 <= n <= 2_000_000, "an integer in [50, 2e6]",
+                         doc="target vertex count of the gmsh sphere (within 3%)"),
+    "mesh.order": Key(int, 2, choices=(1, 2), doc="geometry order"),
+    "mesh.file": Key(str, "", doc="gmsh .msh file of a closed surface instead of the sphere"),
+    "initial.kind": Key(str, "sphere", choices=("sphere", "mode", "noise")),
+    "initial.l": Key(int, 2, lambda n: 0 <= n <= 200, "an integer in [0, 200]"),
+    "initial.m": Key(int, 0),
+    "initial.amplitude": Key(float, 0.01, lambda a: math.isfinite(a) and abs(a) < 0.5,
+                             "finite with |amplitude| < 0.5"),
+    "initial.seed": Key(int, 0),
+    "initial.lmax": Key(int, 0, lambda n: n >= 0, ">= 0 (0: the mesh's resolution)"),
+    "bending.curvature_degree": Key(int, 2, choices=(1, 2),
+                                    doc="degree of the curvature auxiliary (2: default, see docs)"),
+    "bending.implicit": Key(bool, True, doc="linearly implicit stiff bending part"),
+    "time.dt": Key(float, None, _finite_pos, "a finite number > 0",
+                   doc="time step; default 0.0012 / Gamma^2 (0.0012 when Gamma = 0)"),
+    "time.t_end": Key(float, REQUIRED, _finite_pos, "a finite number > 0"),
+    "time.max_steps": Key(int, 1_000_000, lambda n: n >= 1, ">= 1"),
+    "output.every": Key(int, 10, lambda n: n >= 1, "an integer >= 1",
+                        doc="write a shape frame every N steps (timeseries: every step)"),
+    "output.shapes": Key(bool, True, doc="write the VTX shape series"),
+    "contact.enabled": Key(bool, False, doc="tangent-point self-contact"),
+    "analysis.lmax": Key(int, 0, lambda n: n >= 0, ">= 0 (0: automatic)",
+                         doc="degree of the spherical-harmonic fit for mode_amplitude"),
+    "analysis.spectrum_lmax": Key(int, 0, lambda n: 0 <= n <= 60, "in [0, 60] (0: off)",
+                                  doc="write the power spectrum S_l, l <= this, every step"),
+    "solver.quadrature_degree": Key(int, 0, lambda n: 0 <= n <= 20, "in [0, 20] (0: automatic)"),
+}
+
+
+def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _nest(flat: dict[str, Any]) -> dict:
+    out: dict = {}
+    for key, v in flat.items():
+        parts = key.split(".")
+        d = out
+        for p in parts[:-1]:
+            d = d.setdefault(p, {})
+        d[parts[-1]] = v
+    return out
+
+
+def _coerce(key: str, value: Any) -> Any:
+    spec = KEYS[key]
+    if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if spec.kind is float and isinstance(value, str) and value.strip().lower() in ("nan", "inf",
+                                                                                 "-inf"):
+        value = float(value)
+    if not isinstance(value, spec.kind) or (spec.kind is int and isinstance(value, bool)):
+        raise SceneError(f"{key} must be {spec.kind.__name__}, got {value!r}")
+    if spec.choices is not None and value not in spec.choices:
+        raise SceneError(f"{key} must be one of {list(spec.choices)}, got {value!r}")
+    if spec.check is not None and not spec.check(value):
+        raise SceneError(f"{key} must be {spec.rule}, got {value!r}")
+    return value
+
+
+def parse_set(items: list[str]) -> dict[str, Any]:
+    """Parse ``key=value`` overrides; values are TOML literals (bare words become strings)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise SceneError(f"--set expects key=value, got {item!r}")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        out[key] = value
+    return out
+
+
+def find_scene(name_or_path: str) -> Path:
+    """A scene file path, or the name of a shipped scene (``relax``, ``growth``, ``collapse``)."""
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    shipped = SHIPPED / f"{name_or_path}.toml"
+    if shipped.is_file():
+        return shipped
+    names = sorted(q.stem for q in SHIPPED.glob("*.toml"))
+    raise SceneError(f"no scene file {name_or_path!r} and no shipped scene of that name "
+                     f"(shipped: {', '.join(names)})")
+
+
+def load(source: str | Path | dict, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Load, override, validate and resolve a scene into a flat ``{key: value}`` dict."""
+    if isinstance(source, dict):
+        raw = dict(source)
+    else:
+        path = find_scene(str(source))
+        try:
+            raw = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as e:
+            raise SceneError(f"{path}: not valid TOML: {e}") from e
+    flat = _flatten(raw)
+    flat.update(overrides or {})
+    unknown = sorted(set(flat) - set(KEYS))
+    if unknown:
+        raise SceneError(f"unknown scene key(s): {', '.join(unknown)}; valid keys: "
+                         f"{', '.join(KEYS)}")
+    scene: dict[str, Any] = {}
+    for key, spec in KEYS.items():
+        if key in flat:
+            scene[key] = _coerce(key, flat[key])
+        elif spec.default is REQUIRED:
+            raise SceneError(f"missing required scene key {key}")
+        else:
+            scene[key] = spec.default
+    return resolve(scene)
+
+
+def resolve(scene: dict[str, Any]) -> dict[str, Any]:
+    """Fill computed defaults and check cross-key rules."""
+    g = scene["gamma"]
+    if scene["time.dt"] is None:
+        scene["time.dt"] = 0.0012 / g**2 if g > 0 else 0.0012
+    if scene["time.dt"] > scene["time.t_end"]:
+        raise SceneError(f"time.dt = {scene['time.dt']} exceeds time.t_end = "
+                         f"{scene['time.t_end']}")
+    nsteps = int(round(scene["time.t_end"] / scene["time.dt"]))
+    if nsteps > scene["time.max_steps"]:
+        raise SceneError(f"{nsteps} steps exceed time.max_steps = {scene['time.max_steps']}")
+    if scene["initial.kind"] == "mode":
+        l, m = scene["initial.l"], scene["initial.m"]
+        if abs(m) > l:
+            raise SceneError(f"initial.m must satisfy |m| <= l, got l = {l}, m = {m}")
+    if scene["solver.quadrature_degree"] == 0:
+        scene["solver.quadrature_degree"] = 6 if scene["mesh.order"] == 2 else 4
+    if scene["contact.enabled"]:
+        raise SceneError("contact.enabled = true: self-contact is not available in this version "
+                         "yet; set contact.enabled = false (the shape may then pass through "
+                         "itself after first contact)")
+    return scene
+
+
+def dumps(scene: dict[str, Any]) -> str:
+    """The resolved scene as TOML."""
+    import tomli_w
+
+    return tomli_w.dumps(_nest({k: v for k, v in scene.items() if v is not None}))

@@ -1,0 +1,350 @@
+"""One time step of the Onsager surface-Stokes problem: assemble, solve, check.
+
+Unknowns at step n on the current surface X^n: velocity v (P2 vectors), tension lambda (P1) and
+the new curvature vector kappa^{n+1} (P2 or P1 vectors). The discrete system (docs/formulation.md)
+
+    D(v, w) - (lambda, div_G w) - th c (grad k, grad w)  = -dE_b^n[w] - th c (grad kappa^n, grad w)
+                                                            - dE_p[w] + F_load(w) + Z mu
+    -(q, div_G v)                                          = 0
+    -c (grad v, grad eta) - c/dt (k, eta)                  = c/dt (grad X^n, grad eta)
+    Z^T v                                                  = 0      (six rigid modes)
+
+with c = kappa_b / 2 is assembled as one PETSc AIJ matrix (dolfinx block assembly plus six
+border rows/columns for the rigid-mode multipliers mu) and factorised with MUMPS LU under the
+options prefix ``mf_stokes_``. The explicit curvature kappa^n (mass solve, prefix
+``mf_curvature_``) is recomputed from X^n every step so that E_b and its variation are exact.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections import defaultdict
+
+import numpy as np
+from mpi4py import MPI
+
+from membrane_fem import _backend  # noqa: F401
+
+import dolfinx.fem.petsc as fpetsc
+import dolfinx.la.petsc as lapetsc
+import ufl
+from dolfinx import fem
+from petsc4py import PETSc
+
+import forms.bending as fb
+import forms.dissipation as fd
+import forms.geometry as fg
+import forms.incompressibility as fi
+import forms.pressure as fpr
+from membrane_fem.geometry import geometry_order, node_of_dof
+
+STOKES_PREFIX = "mf_stokes_"
+CURVATURE_PREFIX = "mf_curvature_"
+
+_KSP_REASONS = {v: k for k, v in vars(PETSc.KSP.ConvergedReason).items() if isinstance(v, int)}
+
+
+class SolveError(RuntimeError):
+    """A linear solve that did not converge or produced non-finite values."""
+
+
+def _ksp(comm: MPI.Comm, A: PETSc.Mat, prefix: str) -> PETSc.KSP:
+    ksp = PETSc.KSP().create(comm)
+    ksp.setOperators(A)
+    ksp.setOptionsPrefix(prefix)
+    opts = PETSc.Options()
+    defaults = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
+    for key, value in defaults.items():
+        if not opts.hasName(prefix + key):
+            opts[prefix + key] = value
+    ksp.setFromOptions()
+    return ksp
+
+
+def _check(ksp: PETSc.KSP, what: str) -> None:
+    reason = ksp.getConvergedReason()
+    if reason <= 0:
+        raise SolveError(f"{what} solve failed: KSP reason {_KSP_REASONS.get(reason, reason)}")
+
+
+def _ghost_scatter(vec: PETSc.Vec) -> None:
+    lapetsc._ghost_update(vec, PETSc.InsertMode.ADD, PETSc.ScatterMode.REVERSE)
+
+
+@dataclasses.dataclass
+class StepRates:
+    """Power terms of one solve (units kappa_b / t_c), all evaluated at X^n along v^n."""
+
+    D: float
+    dEb: float
+    dEp: float
+    dEc: float
+
+    @property
+    def residual(self) -> float:
+        return self.D + self.dEb + self.dEp + self.dEc
+
+
+class MembraneSolver:
+    """Assembles and solves the saddle-point system for (v, lambda, kappa^{n+1}).
+
+    Args:
+        mesh: Surface mesh; its coordinate element must equal the velocity element (P2).
+        gamma: Osmotic parameter Gamma = [p] R^3 / (16 pi kappa_b).
+        dt: Time step (units t_c).
+        curvature_degree: Degree of the curvature auxiliary (1 or 2).
+        implicit: Treat the stiff bending part linearly implicitly (theta = 1) or explicitly.
+        quadrature_degree: One quadrature degree for all forms.
+        kappa_b: Bending modulus (1 in the code's units).
+        mu: Surface viscosity (1 in the code's units).
+    """
+
+    def __init__(self, mesh, *, gamma: float, dt: float, curvature_degree: int = 2,
+                 implicit: bool = True, quadrature_degree: int = 6, kappa_b: float = 1.0,
+                 mu: float = 1.0) -> None:
+        self.mesh = mesh
+        self.comm = mesh.comm
+        self.gamma = float(gamma)
+        self.kappa_b = float(kappa_b)
+        self.mu = float(mu)
+        order = geometry_order(mesh)
+        if order != 2:
+            raise ValueError(
+                "dynamics need P2 geometry (mesh.order = 2) so that the Lagrangian mesh moves with "
+                "the P2 velocity exactly; mesh.order = 1 is for geometry studies only"
+            )
+        self.V = fem.functionspace(mesh, ("Lagrange", 2, (3,)))
+        self.Q = fem.functionspace(mesh, ("Lagrange", 1))
+        self.K = fem.functionspace(mesh, ("Lagrange", curvature_degree, (3,)))
+        self.node_of_dof = node_of_dof(self.V)
+
+        self.v = fem.Function(self.V, name="velocity")
+        self.lam = fem.Function(self.Q, name="tension")
+        self.kappa_new = fem.Function(self.K, name="curvature_new")
+        self.kappa = fem.Function(self.K, name="curvature")  # kappa^n, exact for X^n
+        self.dt_c = fem.Constant(mesh, PETSc.ScalarType(dt))
+        self.p = fem.Constant(mesh, PETSc.ScalarType(fpr.pressure_jump(gamma)))
+        self.load = fem.Function(self.V, name="load")  # nodal virtual-work vector (contact hook)
+        self.has_load = False
+
+        dx = fg.measure(mesh, quadrature_degree)
+        self.dx = dx
+        n = fg.normal(mesh)
+        v, w = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
+        lam, q = ufl.TrialFunction(self.Q), ufl.TestFunction(self.Q)
+        k, eta = ufl.TrialFunction(self.K), ufl.TestFunction(self.K)
+        theta = 1.0 if implicit else 0.0
+        a_vk, a_kv, a_kk, L_v, L_k = fb.implicit_blocks(
+            mesh, v, w, k, eta, self.kappa, self.kappa_b, self.dt_c, theta, dx)
+        a = [[fd.dissipation(v, w, n, self.mu, dx), -fi.incompressibility(lam, w, dx), a_vk],
+             [-fi.incompressibility(q, v, dx), None, None],
+             [a_kv, None, a_kk]]
+        zero_q = fem.Constant(mesh, PETSc.ScalarType(0.0)) * q * dx
+        L0 = -fpr.pressure_force(mesh, self.p, w, dx)
+        L = [L0 if L_v is None else L_v + L0, zero_q, L_k]
+        # A shape derivative must be the outermost operator of its form: assembled on its own.
+        self.fb_form = fem.form(fb.bending_force(mesh, self.kappa, self.kappa_b, w, dx))
+        self.a = fem.form(a)
+        self.L = fem.form(L)
+        # Explicit curvature kappa^n: M kappa = -K X.
+        self.m_form = fem.form(fb.curvature_lhs(k, eta, dx))
+        self.c_form = fem.form(fb.curvature_rhs(mesh, eta, dx))
+        # Rigid modes (mass-weighted: int r_k . w) and diagnostics.
+        self.z_forms = [fem.form(ufl.inner(r, w) * dx) for r in fg.rigid_modes(mesh)]
+        vv = self.v
+        self.D_form = fem.form(fd.dissipation(vv, vv, n, self.mu, dx))
+        self.dEb_form = fem.form(fb.bending_force(mesh, self.kappa, self.kappa_b, vv, dx))
+        self.dEp_form = fem.form(fpr.pressure_force(mesh, self.p, vv, dx))
+        self.Eb_form = fem.form(fb.bending_energy(self.kappa, self.kappa_b, dx))
+        self.area_form = fem.form(fg.area(dx))
+        self.vol_form = fem.form(fg.volume(mesh, dx))
+        self.div_form = fem.form(ufl.div(vv) ** 2 * dx)
+
+        #: Accumulated wall time per phase (seconds): curvature, assemble, factor, solve.
+        self.timings: dict[str, float] = defaultdict(float)
+        self._setup_linear_algebra()
+
+    # -- set-up ---------------------------------------------------------------------------
+    def _setup_linear_algebra(self) -> None:
+        comm = self.comm
+        self.M = fpetsc.create_matrix(self.m_form)
+        self.ck = fpetsc.create_vector(self.K)
+        self.ksp_curv = _ksp(comm, self.M, CURVATURE_PREFIX)
+
+        self.A = fpetsc.create_matrix(self.a, kind="mpi")
+        self.b = fpetsc.create_vector(fem.extract_function_spaces(self.L), kind="mpi")
+        self.A.zeroEntries()
+        fpetsc.assemble_matrix(self.A, self.a)
+        self.A.assemble()
+        rs, re = self.A.getOwnershipRange()
+        self.N = self.A.getSize()[0]
+        nloc = re - rs
+        # Which rows of the block vector are velocity rows.
+        ones = [fem.Function(self.V), fem.Function(self.Q), fem.Function(self.K)]
+        ones[0].x.array[:] = 1.0
+        mask = self.b.duplicate()
+        fpetsc.assign(ones, mask)
+        self.vel_rows = np.flatnonzero(mask.getArray(readonly=True) != 0.0).astype(np.int32)
+        mask.destroy()
+        # Gather the global indices of all velocity rows on the last rank (it owns the 6 rows).
+        last = comm.size - 1
+        vel_global = (self.vel_rows + rs).astype(PETSc.IntType)
+        counts = comm.gather(len(vel_global), root=last)
+        all_vel = comm.gather(vel_global, root=last)
+        self._vel_counts = counts
+        ai, aj, _ = self.A.getValuesCSR()
+        rows = np.repeat(np.arange(rs, re, dtype=PETSc.IntType), np.diff(ai))
+        cols = aj.astype(PETSc.IntType)
+        # Border columns: each velocity row gets the six multiplier columns N..N+5.
+        brow = np.repeat(vel_global, 6)
+        bcol = np.tile(np.arange(self.N, self.N + 6, dtype=PETSc.IntType), len(vel_global))
+        coo_r = [rows, brow]
+        coo_c = [cols, bcol]
+        extra = 6 if comm.rank == last else 0
+        if comm.rank == last:
+            allv = np.concatenate(all_vel)
+            coo_r.append(np.repeat(np.arange(self.N, self.N + 6, dtype=PETSc.IntType), len(allv)))
+            coo_c.append(np.tile(allv, 6))
+            # A zero diagonal entry for each multiplier keeps MUMPS' pattern symmetric.
+            coo_r.append(np.arange(self.N, self.N + 6, dtype=PETSc.IntType))
+            coo_c.append(np.arange(self.N, self.N + 6, dtype=PETSc.IntType))
+        self._nnz_A = len(rows)
+        self.Aaug = PETSc.Mat().create(comm)
+        self.Aaug.setSizes(((nloc + extra, self.N + 6), (nloc + extra, self.N + 6)))
+        self.Aaug.setType(PETSc.Mat.Type.AIJ)
+        self.Aaug.setPreallocationCOO(np.concatenate(coo_r), np.concatenate(coo_c))
+        self.xaug, self.baug = self.Aaug.createVecs()
+        self.ksp = _ksp(comm, self.Aaug, STOKES_PREFIX)
+        pc = self.ksp.getPC()
+        if pc.getType() == "lu" and pc.getFactorSolverType() == "mumps":
+            pass
+        self.x = self.b.duplicate()
+        self.zfun = fem.Function(self.V)
+        self.zblk = self.b.duplicate()
+        self._zero_blocks = [fem.Function(self.Q), fem.Function(self.K)]
+        self.mu_rigid = np.zeros(6)
+
+    # -- per-step work --------------------------------------------------------------------
+    def update_curvature(self) -> None:
+        """kappa^n from the current geometry (exact discrete Laplace-Beltrami of X)."""
+        self.M.zeroEntries()
+        fpetsc.assemble_matrix(self.M, self.m_form)
+        self.M.assemble()
+        with self.ck.localForm() as loc:
+            loc.set(0.0)
+        fpetsc.assemble_vector(self.ck, self.c_form)
+        _ghost_scatter(self.ck)
+        self.ksp_curv.solve(self.ck, self.kappa.x.petsc_vec)
+        _check(self.ksp_curv, "curvature (mass)")
+        self.kappa.x.scatter_forward()
+
+    def _rigid_columns(self) -> list[np.ndarray]:
+        cols = []
+        for zf in self.z_forms:
+            self.zfun.x.array[:] = 0.0
+            fem.assemble_vector(self.zfun.x.array, zf)
+            self.zfun.x.scatter_reverse(_la_add())
+            fpetsc.assign([self.zfun, *self._zero_blocks], self.zblk)
+            cols.append(self.zblk.getArray(readonly=True)[self.vel_rows].copy())
+        return cols
+
+    def solve(self, load: np.ndarray | None = None) -> None:
+        """Solve for v^n, lambda^n, kappa^{n+1} on the current geometry.
+
+        Args:
+            load: Optional nodal virtual-work vector in the velocity space (dof-block layout,
+                shape (ndofs_local_with_ghosts, 3)): the contact hook. Its entries are the forces
+                on the geometry nodes, F(w) = sum_i F_i . w_i.
+        """
+        tick = time.perf_counter()
+        self.update_curvature()
+        tock = time.perf_counter()
+        self.timings["curvature"] += tock - tick
+        tick = tock
+        self.A.zeroEntries()
+        fpetsc.assemble_matrix(self.A, self.a)
+        self.A.assemble()
+        with self.b.localForm() as loc:
+            loc.set(0.0)
+        fpetsc.assemble_vector(self.b, self.L)
+        _ghost_scatter(self.b)
+        self.zfun.x.array[:] = 0.0
+        fem.assemble_vector(self.zfun.x.array, self.fb_form)
+        self.zfun.x.scatter_reverse(_la_add())
+        fpetsc.assign([self.zfun, *self._zero_blocks], self.zblk)
+        self.b.axpy(-1.0, self.zblk)
+        if load is not None:
+            self.load.x.array[:] = np.asarray(load).ravel()
+            fpetsc.assign([self.load, *self._zero_blocks], self.zblk)
+            self.b.axpy(1.0, self.zblk)
+            self.has_load = True
+        else:
+            self.has_load = False
+        # Build the bordered matrix values in COO order.
+        _, _, av = self.A.getValuesCSR()
+        cols = self._rigid_columns()
+        border = np.stack(cols, axis=1).ravel()  # row-major: (velocity row, mode)
+        parts = [av, border]
+        last = self.comm.size - 1
+        gathered = [self.comm.gather(c, root=last) for c in cols]
+        if self.comm.rank == last:
+            parts.append(np.concatenate([np.concatenate(g) for g in gathered]))
+            parts.append(np.zeros(6))
+        self.Aaug.setValuesCOO(np.concatenate(parts).astype(PETSc.ScalarType))
+        self.Aaug.assemble()
+        nloc = self.b.getLocalSize()
+        barr = self.baug.getArray()
+        barr[:nloc] = self.b.getArray(readonly=True)
+        barr[nloc:] = 0.0
+        tock = time.perf_counter()
+        self.timings["assemble"] += tock - tick
+        self.ksp.setUp()  # numeric LU (the symbolic analysis is reused: fixed pattern)
+        tick = time.perf_counter()
+        self.timings["factor"] += tick - tock
+        self.ksp.solve(self.baug, self.xaug)
+        self.timings["solve"] += time.perf_counter() - tick
+        _check(self.ksp, "Stokes (saddle point)")
+        xa = self.xaug.getArray(readonly=True)
+        finite = bool(np.all(np.isfinite(xa)))
+        if not self.comm.allreduce(finite, op=MPI.LAND):
+            raise SolveError("non-finite values in the velocity/tension/curvature solution")
+        self.x.getArray()[:] = xa[:nloc]
+        lapetsc._ghost_update(self.x, PETSc.InsertMode.INSERT, PETSc.ScatterMode.FORWARD)
+        fpetsc.assign(self.x, [self.v, self.lam, self.kappa_new])
+        mu = xa[nloc:] if self.comm.rank == last else np.zeros(6)
+        self.mu_rigid = self.comm.bcast(np.array(mu), root=last)
+
+    # -- diagnostics ----------------------------------------------------------------------
+    def scalar(self, form) -> float:
+        return self.comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
+
+    def rates(self) -> StepRates:
+        """D, dE_b/dt, dE_p/dt and dE_c/dt at X^n along the computed v^n."""
+        dEc = 0.0
+        if self.has_load:
+            own = self.V.dofmap.index_map.size_local
+            local = float(np.dot(self.load.x.array[: 3 * own], self.v.x.array[: 3 * own]))
+            dEc = -self.comm.allreduce(local, op=MPI.SUM)
+        return StepRates(D=self.scalar(self.D_form), dEb=self.scalar(self.dEb_form),
+                         dEp=self.scalar(self.dEp_form), dEc=dEc)
+
+    def energies(self) -> dict[str, float]:
+        area = self.scalar(self.area_form)
+        vol = self.scalar(self.vol_form)
+        return {"area": area, "volume": vol, "E_b": self.scalar(self.Eb_form),
+                "E_p": fpr.pressure_jump(self.gamma) * vol}
+
+    def move(self, dt: float) -> None:
+        """Lagrangian update of every geometry node: X^{n+1} = X^n + dt v^n."""
+        vals = self.v.x.array.reshape(-1, 3)
+        self.mesh.geometry.x[self.node_of_dof] += dt * vals
+
+    def set_dt(self, dt: float) -> None:
+        self.dt_c.value = dt
+
+
+def _la_add():
+    import dolfinx.la
+
+    return dolfinx.la.InsertMode.add

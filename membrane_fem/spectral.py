@@ -1,0 +1,89 @@
+"""Real spherical harmonics and least-squares shape spectra (numpy/scipy, MPI-reduced).
+
+Real orthonormal harmonics on the unit sphere (int Y_lm Y_l'm' dOmega = delta):
+    Y_l0 = Y_l^0,  Y_lm = sqrt(2) (-1)^m Re Y_l^m (m > 0),  Y_lm = sqrt(2) (-1)^m Im Y_l^|m| (m < 0),
+with the complex Y_l^m of ``scipy.special.sph_harm_y`` (theta polar, phi azimuth). A shape is the
+radius r(theta, phi) about a centre c, r = sum r_lm Y_lm; the coefficients are fitted by least
+squares on the mesh vertices, every rank contributing its owned vertices to the normal equations.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import sph_harm_y
+
+
+def mode_index(lmax: int) -> list[tuple[int, int]]:
+    """(l, m) of each column of :func:`real_sph_harm`, l = 0..lmax, m = -l..l."""
+    return [(ll, mm) for ll in range(lmax + 1) for mm in range(-ll, ll + 1)]
+
+
+def real_ylm(l: int, m: int, theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """Real orthonormal Y_lm at polar angle ``theta`` and azimuth ``phi``."""
+    if m == 0:
+        return np.real(sph_harm_y(l, 0, theta, phi))
+    y = sph_harm_y(l, abs(m), theta, phi)
+    sign = (-1.0) ** abs(m) * np.sqrt(2.0)
+    return sign * (np.real(y) if m > 0 else np.imag(y))
+
+
+def real_sph_harm(lmax: int, theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """Matrix of all real Y_lm up to ``lmax`` at the given angles, shape (npts, (lmax+1)^2)."""
+    return np.stack([real_ylm(ll, mm, theta, phi) for ll, mm in mode_index(lmax)], axis=-1)
+
+
+def spherical_angles(points: np.ndarray, center: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(r, theta, phi) of ``points`` about ``center``."""
+    d = points - center
+    r = np.linalg.norm(d, axis=1)
+    theta = np.arccos(np.clip(d[:, 2] / np.maximum(r, 1e-300), -1.0, 1.0))
+    phi = np.arctan2(d[:, 1], d[:, 0])
+    return r, theta, phi
+
+
+def fit_coefficients(points: np.ndarray, center: np.ndarray, lmax: int, comm=None) -> np.ndarray:
+    """Least-squares r_lm (l <= lmax) of the radius about ``center`` at ``points``.
+
+    Args:
+        points: Owned vertex coordinates of this rank (each vertex on exactly one rank).
+        center: Centre of the expansion (same on every rank).
+        lmax: Highest degree fitted.
+        comm: MPI communicator to sum the normal equations over (None: serial).
+
+    Returns:
+        Coefficients in :func:`mode_index` order.
+    """
+    r, theta, phi = spherical_angles(points, center)
+    Y = real_sph_harm(lmax, theta, phi)
+    G = Y.T @ Y
+    rhs = Y.T @ r
+    if comm is not None and comm.size > 1:
+        from mpi4py import MPI
+
+        G = comm.allreduce(G, op=MPI.SUM)
+        rhs = comm.allreduce(rhs, op=MPI.SUM)
+    return np.linalg.solve(G, rhs)
+
+
+def power_spectrum(coeffs: np.ndarray, lmax: int) -> np.ndarray:
+    """S(l) = sum_m r_lm^2 / (2 l + 1), l = 0..lmax."""
+    out = np.zeros(lmax + 1)
+    for i, (ll, _) in enumerate(mode_index(lmax)):
+        out[ll] += coeffs[i] ** 2
+    return out / (2 * np.arange(lmax + 1) + 1)
+
+
+def coefficient(coeffs: np.ndarray, l: int, m: int) -> float:
+    """The coefficient r_lm from a vector in :func:`mode_index` order."""
+    return float(coeffs[l * l + l + m])
+
+
+def growth_rate_theory(l: int | np.ndarray, gamma: float) -> np.ndarray:
+    """Linear growth rate sigma_l = l(l+1)/4 (8 pi Gamma - l(l+1)/2) in units 1/t_c."""
+    x = np.asarray(l, dtype=float) * (np.asarray(l, dtype=float) + 1.0)
+    return x / 4.0 * (8.0 * np.pi * gamma - x / 2.0)
+
+
+def fit_rate(t: np.ndarray, amplitude: np.ndarray) -> float:
+    """Exponential rate of |amplitude|(t) by a linear least-squares fit of its logarithm."""
+    return float(np.polyfit(np.asarray(t), np.log(np.abs(np.asarray(amplitude))), 1)[0])

@@ -1,0 +1,131 @@
+"""The command line: outputs of a good run, and a clear error plus non-zero exit for bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from meshes.io import write_msh
+
+TINY = ["--set", "mesh.vertices=412", "--set", "time.t_end=0.004", "--set", "time.dt=0.001",
+        "--no-progress"]
+
+
+def _cli(*args, cwd=None):
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+    return subprocess.run([sys.executable, "-m", "membrane_fem.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, env=env, timeout=600)
+
+
+def _rows(path: Path) -> list[dict[str, float]]:
+    with open(path) as f:
+        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def test_run_writes_results(tmp_path):
+    out = tmp_path / "relax"
+    r = _cli("run", "relax", "--out", str(out), *TINY)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "status.json").read_text())["status"] == "finished"
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["ranks"] == 1 and "dolfinx" in meta["versions"]
+    rows = _rows(out / "timeseries.csv")
+    assert len(rows) == 5
+    for col in ("t", "area", "volume", "E_b", "E_p", "E_c", "D", "residual", "min_quality",
+                "mode_amplitude"):
+        assert col in rows[0]
+    assert rows[-1]["mode_amplitude"] < rows[0]["mode_amplitude"]  # Gamma = 0 mode decays
+    assert (out / "shapes.bp").is_dir()
+    assert "gamma = 0.0" in (out / "scene.toml").read_text()
+    from membrane_fem import scene as sc
+
+    resolved = sc.load(str(out / "scene.toml"))  # the written scene re-runs as it was
+    assert resolved["mesh.vertices"] == 412 and resolved["time.dt"] == 0.001
+    # never overwrite without --overwrite
+    r = _cli("run", "relax", "--out", str(out), *TINY)
+    assert r.returncode == 2 and "--overwrite" in r.stderr
+
+
+def _octahedron():
+    x = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    t = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
+                  [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    return x, t
+
+
+def _mesh_file(tmp_path, kind):
+    x, t = _octahedron()
+    if kind == "open":
+        t = t[:-1]
+    elif kind == "nonmanifold":
+        x = np.vstack([x, [[0.5, 0.5, 0.5]]])
+        t = np.vstack([t, [[0, 2, 6]]])
+    elif kind == "flipped":
+        t = t.copy()
+        t[3] = t[3, [0, 2, 1]]
+    path = tmp_path / f"{kind}.msh"
+    write_msh(path, x, t)
+    return path
+
+
+BAD = [
+    (["--set", "gamma=-1"], "gamma must be"),
+    (["--set", "gamma=nan"], "gamma must be"),
+    (["--set", "time.dt=0"], "time.dt must be"),
+    (["--set", "time.dt=-0.1"], "time.dt must be"),
+    (["--set", "colour=3"], "unknown scene key"),
+    (["--set", "initial.kind=cube"], "initial.kind must be one of"),
+    (["--set", "mesh.order=3"], "mesh.order must be one of"),
+    (["--set", "initial.l=2", "--set", "initial.m=5"], "|m| <= l"),
+]
+
+
+@pytest.mark.parametrize("extra,message", BAD)
+def test_bad_scene_values(tmp_path, extra, message):
+    out = tmp_path / "out"
+    r = _cli("run", "relax", "--out", str(out), *TINY, *extra)
+    assert r.returncode == 2, r.stderr
+    assert message in r.stderr
+    assert not (out / "status.json").exists()
+
+
+@pytest.mark.parametrize("kind,message", [("open", "open surface"),
+                                          ("nonmanifold", "non-manifold"),
+                                          ("flipped", "inconsistent orientation")])
+def test_bad_meshes(tmp_path, kind, message):
+    out = tmp_path / "out"
+    path = _mesh_file(tmp_path, kind)
+    r = _cli("run", "relax", "--out", str(out), *TINY, "--set", f"mesh.file='{path}'")
+    assert r.returncode == 2, r.stderr
+    assert message in r.stderr
+
+
+def test_unknown_scene_and_unwritable_output(tmp_path):
+    r = _cli("run", "nonexistent", "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "shipped" in r.stderr
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    r = _cli("run", "relax", "--out", str(blocker / "sub"), *TINY)
+    assert r.returncode == 2 and "output folder" in r.stderr
+
+
+def test_blow_up_stops_cleanly(tmp_path):
+    """Explicit bending far above its stability limit: a clear stop, the last good state kept."""
+    out = tmp_path / "boom"
+    r = _cli("run", "relax", "--out", str(out), "--set", "mesh.vertices=412",
+             "--set", "bending.implicit=false", "--set", "time.dt=0.01",
+             "--set", "time.t_end=2.0", "--no-progress")
+    assert r.returncode == 3, r.stderr
+    status = json.loads((out / "status.json").read_text())
+    assert status["status"] == "failed"
+    assert "step" in r.stderr and status["cause"]
+    rows = _rows(out / "timeseries.csv")
+    assert len(rows) == status["rows"] and all(np.isfinite(v) for v in rows[-1].values())
+    assert (out / "shapes.bp").is_dir()

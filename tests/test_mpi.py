@@ -1,0 +1,46 @@
+"""`mpirun -n 2` reproduces the serial time series (results independent of the partition)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from test_cli import _rows
+
+ARGS = ["run", "growth", "--set", "mesh.vertices=412", "--set", "time.dt=0.001",
+        "--set", "time.t_end=0.008", "--set", "analysis.spectrum_lmax=4", "--no-progress"]
+
+
+def _mpiexec() -> str | None:
+    here = Path(sys.executable).parent / "mpiexec"
+    return str(here) if here.exists() else shutil.which("mpiexec")
+
+
+@pytest.mark.skipif(_mpiexec() is None, reason="no mpiexec next to the interpreter or on PATH")
+def test_two_ranks_match_serial(tmp_path):
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+    cmd = [sys.executable, "-m", "membrane_fem.cli", *ARGS]
+    r1 = subprocess.run(cmd + ["--out", str(tmp_path / "s")], capture_output=True, text=True,
+                        env=env, timeout=600)
+    assert r1.returncode == 0, r1.stderr
+    r2 = subprocess.run([_mpiexec(), "-n", "2", *cmd, "--out", str(tmp_path / "p")],
+                        capture_output=True, text=True, env=env, timeout=600)
+    assert r2.returncode == 0, r2.stderr
+    assert "2 rank(s)" in r2.stderr
+    a, b = _rows(tmp_path / "s" / "timeseries.csv"), _rows(tmp_path / "p" / "timeseries.csv")
+    assert len(a) == len(b) == 9
+    for key in a[0]:
+        x = np.array([r[key] for r in a])
+        y = np.array([r[key] for r in b])
+        scale = max(np.abs(x).max(), 1e-300)
+        if key == "area_drift":  # already relative to the area: its error is area's
+            scale = 1.0
+        elif key == "residual":  # a difference of the power terms: relative to their size
+            scale = max(np.abs([r[k] for r in a for k in ("D", "dE_b", "dE_p")]))
+        assert np.abs(x - y).max() <= 1e-8 * scale, (key, x, y)
