@@ -49,12 +49,17 @@ class SolveError(RuntimeError):
     """A linear solve that did not converge or produced non-finite values."""
 
 
-def _ksp(comm: MPI.Comm, A: PETSc.Mat, prefix: str) -> PETSc.KSP:
+LU_DEFAULTS = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
+#: The curvature mass matrix is well conditioned (independent of h): CG + Jacobi to 1e-13.
+MASS_DEFAULTS = {"ksp_type": "cg", "pc_type": "jacobi", "ksp_rtol": 1e-13, "ksp_atol": 1e-15,
+                 "ksp_max_it": 1000}
+
+
+def _ksp(comm: MPI.Comm, A: PETSc.Mat, prefix: str, defaults: dict) -> PETSc.KSP:
     ksp = PETSc.KSP().create(comm)
     ksp.setOperators(A)
     ksp.setOptionsPrefix(prefix)
     opts = PETSc.Options()
-    defaults = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
     for key, value in defaults.items():
         if not opts.hasName(prefix + key):
             opts[prefix + key] = value
@@ -170,7 +175,7 @@ class MembraneSolver:
         comm = self.comm
         self.M = fpetsc.create_matrix(self.m_form)
         self.ck = fpetsc.create_vector(self.K)
-        self.ksp_curv = _ksp(comm, self.M, CURVATURE_PREFIX)
+        self.ksp_curv = _ksp(comm, self.M, CURVATURE_PREFIX, MASS_DEFAULTS)
 
         self.A = fpetsc.create_matrix(self.a, kind="mpi")
         self.b = fpetsc.create_vector(fem.extract_function_spaces(self.L), kind="mpi")
@@ -215,10 +220,7 @@ class MembraneSolver:
         self.Aaug.setType(PETSc.Mat.Type.AIJ)
         self.Aaug.setPreallocationCOO(np.concatenate(coo_r), np.concatenate(coo_c))
         self.xaug, self.baug = self.Aaug.createVecs()
-        self.ksp = _ksp(comm, self.Aaug, STOKES_PREFIX)
-        pc = self.ksp.getPC()
-        if pc.getType() == "lu" and pc.getFactorSolverType() == "mumps":
-            pass
+        self.ksp = _ksp(comm, self.Aaug, STOKES_PREFIX, LU_DEFAULTS)
         self.x = self.b.duplicate()
         self.zfun = fem.Function(self.V)
         self.zblk = self.b.duplicate()
@@ -299,7 +301,7 @@ class MembraneSolver:
         barr[nloc:] = 0.0
         tock = time.perf_counter()
         self.timings["assemble"] += tock - tick
-        self.ksp.setUp()  # numeric LU (the symbolic analysis is reused: fixed pattern)
+        self.ksp.getPC().setUp()  # numeric LU (the symbolic analysis is reused: fixed pattern)
         tick = time.perf_counter()
         self.timings["factor"] += tick - tock
         self.ksp.solve(self.baug, self.xaug)

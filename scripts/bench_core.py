@@ -63,21 +63,26 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="small meshes only")
     ap.add_argument("--out", type=Path, default=Path("docs/benchmarks/bench_core.json"))
+    ap.add_argument("--only", choices=("split", "decay"), default=None,
+                    help="run one part and merge it into an existing --out")
     args = ap.parse_args()
     split_meshes = [800] if args.quick else [3230, 12208]
     meshes = [412, 800] if args.quick else [412, 800, 1578, 3230]
     result = {"machine": {"host": platform.node(), "python": platform.python_version()},
               "step_split": [], "decay_l2": []}
-    for nv in split_meshes:
+    if args.only and args.out.exists():
+        result = json.loads(args.out.read_text())
+        result["step_split" if args.only == "split" else "decay_l2"] = []
+    for nv in split_meshes if args.only != "decay" else []:
         r = step_split(nv, 3 if nv > 5000 else 5)
         print(json.dumps(r), flush=True)
         result["step_split"].append(r)
-    for nv in meshes:
+    for nv in meshes if args.only != "split" else []:
         for dt in (1e-3, 5e-4):
             r = decay_case(nv, dt, 2)
             print(json.dumps(r), flush=True)
             result["decay_l2"].append(r)
-    for nv in meshes[:2]:
+    for nv in meshes[:2] if args.only != "split" else []:
         r = decay_case(nv, 1e-3, 1)
         print(json.dumps(r), flush=True)
         result["decay_l2"].append(r)
