@@ -15,7 +15,6 @@ _backend.require_dolfinx()
 
 import basix
 import basix.ufl
-import dolfinx
 from dolfinx import fem, mesh as dmesh
 
 
@@ -137,5 +136,3 @@ def mesh_quadrature_degree(order: int) -> int:
     """Default quadrature degree for geometry order 1 or 2 (P2 fields)."""
     return 4 if order == 1 else 6
 
-
-_ = (basix, dolfinx)

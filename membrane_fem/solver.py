@@ -242,14 +242,16 @@ class MembraneSolver:
         self.kappa.x.scatter_forward()
 
     def _rigid_columns(self) -> list[np.ndarray]:
-        cols = []
-        for zf in self.z_forms:
-            self.zfun.x.array[:] = 0.0
-            fem.assemble_vector(self.zfun.x.array, zf)
-            self.zfun.x.scatter_reverse(_la_add())
-            fpetsc.assign([self.zfun, *self._zero_blocks], self.zblk)
-            cols.append(self.zblk.getArray(readonly=True)[self.vel_rows].copy())
-        return cols
+        return [self._velocity_block(zf).getArray(readonly=True)[self.vel_rows].copy()
+                for zf in self.z_forms]
+
+    def _velocity_block(self, form) -> PETSc.Vec:
+        """Assemble a linear form on V and return it as a block vector (zero lambda, kappa)."""
+        self.zfun.x.array[:] = 0.0
+        fem.assemble_vector(self.zfun.x.array, form)
+        self.zfun.x.scatter_reverse(_la_add())
+        fpetsc.assign([self.zfun, *self._zero_blocks], self.zblk)
+        return self.zblk
 
     def solve(self, load: np.ndarray | None = None) -> None:
         """Solve for v^n, lambda^n, kappa^{n+1} on the current geometry.
@@ -271,11 +273,7 @@ class MembraneSolver:
             loc.set(0.0)
         fpetsc.assemble_vector(self.b, self.L)
         _ghost_scatter(self.b)
-        self.zfun.x.array[:] = 0.0
-        fem.assemble_vector(self.zfun.x.array, self.fb_form)
-        self.zfun.x.scatter_reverse(_la_add())
-        fpetsc.assign([self.zfun, *self._zero_blocks], self.zblk)
-        self.b.axpy(-1.0, self.zblk)
+        self.b.axpy(-1.0, self._velocity_block(self.fb_form))
         if load is not None:
             self.load.x.array[:] = np.asarray(load).ravel()
             fpetsc.assign([self.load, *self._zero_blocks], self.zblk)

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from meshes.check import MeshError
-from meshes.sphere import _GMSH_TO_BASIX_P2, orient_and_check
+from meshes.sphere import _GMSH_TO_BASIX_P2, compact_gmsh, orient_and_check
 
 
 def read_msh(path: str | Path) -> tuple[np.ndarray, np.ndarray, int]:
@@ -44,14 +44,7 @@ def read_msh(path: str | Path) -> tuple[np.ndarray, np.ndarray, int]:
         raise MeshError(f"{path}: expected one kind of triangle (3- or 6-node), found "
                         f"{sorted(found) or 'none'}")
     order, nodes = next(iter(found.items()))
-    x = coords.reshape(-1, 3)
-    index = np.full(int(tags.max()) + 1, -1, dtype=np.int64)
-    index[tags.astype(np.int64)] = np.arange(len(tags))
-    cells = index[nodes.astype(np.int64)].reshape(-1, 3 * order)
-    used = np.unique(cells)
-    remap = -np.ones(len(x), dtype=np.int64)
-    remap[used] = np.arange(len(used))
-    x, cells = x[used], remap[cells]
+    x, cells = compact_gmsh(tags, coords, nodes, 3 * order)
     if order == 2:
         cells = cells[:, _GMSH_TO_BASIX_P2]
     x, cells = orient_and_check(x, cells)

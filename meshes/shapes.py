@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from membrane_fem.spectral import mode_index, real_sph_harm, real_ylm, spherical_angles
+from membrane_fem.spectral import real_sph_harm, real_ylm, spherical_angles
 
 
 def resolution_lmax(vertices: int) -> int:
@@ -42,5 +42,3 @@ def noise_perturbation(x: np.ndarray, lmax: int, amplitude: float, seed: int) ->
         delta[i:i + chunk] = real_sph_harm(lmax, theta[i:i + chunk], phi[i:i + chunk]) @ c
     return x * (1.0 + delta)[:, None]
 
-
-_ = mode_index

@@ -47,19 +47,27 @@ def _gmsh_sphere(h: float, order: int) -> tuple[np.ndarray, np.ndarray, int]:
         _, elem_nodes = gmsh.model.mesh.getElementsByType(etype)
     finally:
         gmsh.finalize()
-    x = coords.reshape(-1, 3)
-    index = np.empty(int(tags.max()) + 1, dtype=np.int64)
-    index[tags.astype(np.int64)] = np.arange(len(tags))
-    cells = index[elem_nodes.astype(np.int64)].reshape(-1, 3 * order)
-    # Remove nodes not used by triangles (gmsh keeps geometry points of the seam).
-    used = np.unique(cells)
-    remap = -np.ones(len(x), dtype=np.int64)
-    remap[used] = np.arange(len(used))
-    x, cells = x[used], remap[cells]
+    x, cells = compact_gmsh(tags, coords, elem_nodes, 3 * order)
     # Snap every node radially onto the exact unit sphere.
     x /= np.linalg.norm(x, axis=1)[:, None]
     nverts = len(np.unique(cells[:, :3]))
     return x, cells, nverts
+
+
+def compact_gmsh(tags: np.ndarray, coords: np.ndarray, elem_nodes: np.ndarray,
+                 nodes_per_cell: int) -> tuple[np.ndarray, np.ndarray]:
+    """gmsh node tags and element node lists -> (x, cells) using only the nodes cells use.
+
+    gmsh also keeps nodes that no triangle uses (e.g. geometry points of a seam); they are dropped.
+    """
+    x = coords.reshape(-1, 3)
+    index = np.full(int(tags.max()) + 1, -1, dtype=np.int64)
+    index[tags.astype(np.int64)] = np.arange(len(tags))
+    cells = index[elem_nodes.astype(np.int64)].reshape(-1, nodes_per_cell)
+    used = np.unique(cells)
+    remap = -np.ones(len(x), dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return x[used], remap[cells]
 
 
 def _size_for(nverts: int) -> float:

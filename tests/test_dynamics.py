@@ -35,10 +35,8 @@ def test_relaxation_rate_refinement_slow(l, dt):
 
 
 def _growth(l, vertices, dt):
-    window = 20 * dt
     r1 = mode_rate(l, 1.0, dt, vertices, 20, 3, amplitude=1e-3)
     r2 = mode_rate(l, 1.0, dt / 2, vertices, 40, 6, amplitude=1e-3)
-    assert window > 0
     return r1, r2, 2 * r2 - r1
 
 
