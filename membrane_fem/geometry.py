@@ -136,3 +136,32 @@ def mesh_quadrature_degree(order: int) -> int:
     """Default quadrature degree for geometry order 1 or 2 (P2 fields)."""
     return 4 if order == 1 else 6
 
+
+
+def mean_edge_length(mesh: dmesh.Mesh) -> float:
+    """Mean corner-to-corner edge length over the owned cells (each edge of a cell counted)."""
+    xc = cell_corners(mesh)
+    e = np.linalg.norm(xc - np.roll(xc, 1, axis=1), axis=2)
+    total = mesh.comm.allreduce(float(e.sum()), op=MPI.SUM)
+    count = mesh.comm.allreduce(int(e.size), op=MPI.SUM)
+    return total / max(count, 1)
+
+
+def gather_surface(mesh: dmesh.Mesh) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
+    """The whole surface on rank 0: node coordinates and cells in input (global) node numbering.
+
+    Other ranks get ``(None, None)``. Node ids are ``geometry.input_global_indices``, so the
+    result does not depend on the partition.
+    """
+    comm = mesh.comm
+    g = geometry_dofmap(mesh)[: owned_cells(mesh)]
+    gid = np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)
+    parts = comm.gather((gid, mesh.geometry.x.copy(), gid[g]), root=0)
+    if comm.rank != 0:
+        return None, None
+    n = 1 + max(int(p[0].max(initial=-1)) for p in parts)
+    x = np.zeros((n, 3))
+    for ids, xs, _ in parts:
+        x[ids] = xs
+    cells = np.vstack([p[2] for p in parts])
+    return x, cells

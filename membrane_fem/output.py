@@ -111,6 +111,18 @@ class RunOutput:
             self._writer = csv.writer(self._csv)
             self._writer.writerow(columns)
             self._csv.flush()
+            self._frames = open(folder / "frames.csv", "w", newline="")
+            self._frames_writer = csv.writer(self._frames)
+            self._frames_writer.writerow(["frame", "step", "t", "self_intersections"])
+            self._frames.flush()
+        self.nframes = 0
+
+    def frame(self, step: int, t: float, intersections: int) -> None:
+        """One written shape frame: its index in shapes.bp, step, time, intersection count."""
+        if self.comm.rank == 0:
+            self._frames_writer.writerow([self.nframes, step, repr(float(t)), intersections])
+            self._frames.flush()
+        self.nframes += 1
 
     def _write_json(self, name: str, data: dict) -> None:
         tmp = self.folder / (name + ".tmp")
@@ -131,4 +143,5 @@ class RunOutput:
     def close(self) -> None:
         if self._csv is not None:
             self._csv.close()
+            self._frames.close()
             self._csv = None

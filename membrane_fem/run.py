@@ -1,10 +1,12 @@
 """The time loop (first-order, linearly implicit; docs/formulation.md, "Time stepping").
 
 For n = 0, 1, ..., N (t^n = n dt):
-  1. kappa^n   <- discrete Laplace-Beltrami of X^n               (exact bending variation)
-  2. (v, lambda, kappa^{n+1}) <- Onsager saddle-point solve on X^n (rigid modes constrained)
-  3. record t^n: area, volume, E_b, E_p, D, the power residual, quality, mode amplitude
-  4. X^{n+1} = X^n + dt v^n  (Lagrangian update of every geometry node); check the new mesh.
+  1. f_c^n     <- tangent-point contact force on X^n (if enabled; membrane_fem/contact.py)
+  2. kappa^n   <- discrete Laplace-Beltrami of X^n               (exact bending variation)
+  3. (v, lambda, kappa^{n+1}) <- Onsager saddle-point solve on X^n with the load f_c^n
+  4. record t^n: area, volume, E_b, E_p, E_c, D, the power budget, quality, mode amplitude;
+     at written frames also the self-intersection count (frames.csv)
+  5. X^{n+1} = X^n + dt v^n  (Lagrangian update of every geometry node); check the new mesh.
 A failed solve, non-finite values or an inverted element stop the run; the last good state X^n
 is written to the shape series and ``status.json`` names the step and the cause.
 """
@@ -25,9 +27,11 @@ import ufl
 from dolfinx import fem
 
 from meshes.check import MeshError
+from membrane_fem import contact as mcontact
 from membrane_fem import spectral
-from membrane_fem.geometry import (InversionCheck, create_surface_mesh, min_quality,
-                                   owned_vertex_positions)
+from membrane_fem.geometry import (InversionCheck, create_surface_mesh, gather_surface,
+                                   mean_edge_length, min_quality, owned_vertex_positions)
+from membrane_fem.intersect import self_intersections
 from membrane_fem.log import get_logger
 from membrane_fem.output import RunOutput
 from membrane_fem.solver import MembraneSolver, SolveError
@@ -91,8 +95,9 @@ class Simulation:
         self.scene = scene
         self.comm = comm
         self.mesh = build_mesh(comm, scene)
-        self.dt = float(scene["time.dt"])
-        self.nsteps = int(round(scene["time.t_end"] / self.dt))
+        self.dt = float(scene["time.dt"])  # nominal step; the limiter may shorten steps
+        self.t_end = float(scene["time.t_end"])
+        self.nsteps = int(round(self.t_end / self.dt))  # at the nominal step
         self.solver = MembraneSolver(
             self.mesh, gamma=scene["gamma"], dt=self.dt,
             curvature_degree=scene["bending.curvature_degree"],
@@ -115,7 +120,32 @@ class Simulation:
         self.spectrum_lmax = scene["analysis.spectrum_lmax"]
         if self.spectrum_lmax:
             self.columns += [f"S_{l}" for l in range(2, self.spectrum_lmax + 1)]
+        self.contact = None
+        self.contact_energy = 0.0
+        self.contact_result: mcontact.ContactResult | None = None
+        if scene["contact.enabled"]:
+            params = contact_params(scene, mean_edge_length(self.mesh))
+            self.contact = mcontact.TangentPointContact(self.mesh, params)
+            self.columns += ["contact_flagged", "contact_pressure"]
+            log.info("contact: xi = %.4g, gap = %.4g, cutoff = %.4g, depth = %d, flag force "
+                     "per area %.4g", params.xi, scene["contact.gap"], params.cutoff,
+                     params.depth, params.flag_pressure)
+        if not scene["time.max_move"]:
+            move = 0.2 * mean_edge_length(self.mesh)
+            if scene["contact.enabled"]:
+                move = min(move, 0.25 * scene["contact.gap"])
+            scene["time.max_move"] = move
         self.area0 = None
+        self.solves = 0
+
+    def contact_load(self) -> np.ndarray | None:
+        """Step 1: the contact force on the current shape as a load (None without contact)."""
+        if self.contact is None:
+            return None
+        res = self.contact.evaluate()
+        self.contact_result = res
+        self.solver.timings["contact"] += res.seconds
+        return mcontact.load_vector(res.node_grad, self.solver.node_of_dof)
 
     def centroid(self) -> np.ndarray:
         vol = self.solver.scalar(self.solver.vol_form)
@@ -126,20 +156,54 @@ class Simulation:
         c = spectral.fit_coefficients(pts, self.centroid(), self.lmax, self.comm)
         return spectral.coefficient(c, self.scene["initial.l"], self.scene["initial.m"])
 
-    def observe(self, step: int, t: float) -> dict[str, float]:
+    def max_speed(self) -> float:
         s = self.solver
-        row: dict[str, float] = {"step": step, "t": t, "dt": self.dt}
+        own = s.V.dofmap.index_map.size_local
+        speed = np.linalg.norm(s.v.x.array.reshape(-1, 3)[:own], axis=1)
+        return self.comm.allreduce(float(speed.max(initial=0.0)), op=MPI.MAX)
+
+    def solve_step(self, step: int, t: float, dt: float) -> float:
+        """Steps 1-3: contact load and Onsager solve at X^n; returns the step length used.
+
+        With ``time.adaptive``, a step whose largest node displacement ``dt max|v|`` would exceed
+        ``time.max_move`` is solved again with a shorter ``dt`` (the linearly implicit bending
+        term depends on ``dt``). The run stops below ``time.dt_min``.
+        """
+        load = self.contact_load()
+        max_move, dt_min = self.scene["time.max_move"], self.scene["time.dt_min"]
+        for _ in range(20):
+            self.solver.set_dt(dt)
+            self.solves += 1
+            try:
+                self.solver.solve(load=load)
+            except SolveError as e:
+                raise RunFailure(step, t, str(e)) from e
+            if not self.scene["time.adaptive"]:
+                return dt
+            move = dt * self.max_speed()
+            if move <= max_move * (1.0 + 1e-9):
+                return dt
+            dt = 0.9 * dt * max_move / move
+            if dt < dt_min:
+                raise RunFailure(step, t, f"the step limiter needs dt = {dt:.3g} < time.dt_min "
+                                          f"= {dt_min:.3g} (speed {move / dt:.3g}); the shape "
+                                          "is moving too fast for the mesh")
+        raise RunFailure(step, t, "the step limiter did not settle in 20 solves")  # pragma: no cover
+
+    def observe(self, step: int, t: float, dt: float) -> dict[str, float]:
+        s = self.solver
+        row: dict[str, float] = {"step": step, "t": t, "dt": dt}
         row.update(s.energies())
         r = s.rates()
         if self.area0 is None:
             self.area0 = row["area"]
-        own = s.V.dofmap.index_map.size_local
-        speed = np.linalg.norm(s.v.x.array.reshape(-1, 3)[:own], axis=1)
-        row.update({"E_c": 0.0, "D": r.D, "dE_b": r.dEb, "dE_p": r.dEp, "dE_c": r.dEc,
+        if self.contact_result is not None:
+            row.update({"E_c": self.contact_result.energy,
+                        "contact_flagged": self.contact_result.nflagged,
+                        "contact_pressure": self.contact_result.max_pressure})
+        row.update({"E_c": row.get("E_c", 0.0), "D": r.D, "dE_b": r.dEb, "dE_p": r.dEp, "dE_c": r.dEc,
                     "residual": r.residual, "area_drift": row["area"] / self.area0 - 1.0,
-                    "min_quality": min_quality(self.mesh),
-                    "max_speed": self.comm.allreduce(float(speed.max(initial=0.0)),
-                                                     op=MPI.MAX)})
+                    "min_quality": min_quality(self.mesh), "max_speed": self.max_speed()})
         if self.track_mode:
             row["mode_amplitude"] = self.mode_amplitude()
         if self.spectrum_lmax:
@@ -149,54 +213,95 @@ class Simulation:
             row.update({f"S_{l}": float(S[l]) for l in range(2, self.spectrum_lmax + 1)})
         return row
 
+    def frame(self, writer: RunOutput | None, step: int, t: float) -> None:
+        """Per-frame diagnostics: self-intersection count (frames.csv), surface snapshot (npz).
+
+        ``frames/NNNN.npz`` holds the node coordinates ``x`` and P2 cells in input numbering
+        (partition-independent), for analysis scripts that do not read ADIOS2.
+        """
+        n = -1
+        want_npz = writer is not None and self.scene["output.snapshots"]
+        if self.scene["analysis.intersections"] or want_npz:
+            x, cells = gather_surface(self.mesh)
+            if self.comm.rank == 0 and want_npz:
+                folder = writer.folder / "frames"
+                folder.mkdir(exist_ok=True)
+                np.savez_compressed(folder / f"{writer.nframes:04d}.npz", x=x, cells=cells,
+                                    t=t, step=step)
+        if self.scene["analysis.intersections"]:
+            n = len(self_intersections(x, cells)) if self.comm.rank == 0 else 0
+            n = self.comm.bcast(n, root=0)
+            self.max_intersections = max(self.max_intersections, n)
+            if n and self.contact is not None and not self._warned:
+                log.warning("step %d (t = %.6g): the surface intersects itself (%d triangle "
+                            "pairs) despite contact; try a larger contact.gap or depth", step,
+                            t, n)
+                self._warned = True
+        if writer:
+            writer.frame(step, t, n)
+
     def run(self, out: Path | None = None, progress: bool = True) -> list[dict[str, float]]:
         """Run the scene; write to ``out`` if given. Returns the time-series rows."""
         writer = RunOutput(self.comm, out, self.scene, self.columns) if out else None
+        self.max_intersections, self._warned = 0, False
         shapes = None
         if out is not None and self.scene["output.shapes"]:
             shapes = ShapeWriter(self.solver, out / "shapes.bp")
         rows: list[dict[str, float]] = []
-        bar = _progress(self.nsteps, progress and self.comm.rank == 0)
+        bar = _progress(self.t_end, progress and self.comm.rank == 0)
         t_wall = time.perf_counter()
-        step, t = 0, 0.0
+        step, t, dt = 0, 0.0, self.dt
         last_frame = -1
+        tol = 1e-9 * self.dt
         try:
-            for step in range(self.nsteps + 1):
-                t = step * self.dt
-                try:
-                    self.solver.solve()
-                except SolveError as e:
-                    raise RunFailure(step, t, str(e)) from e
-                row = self.observe(step, t)
+            while True:
+                final = self.t_end - t <= tol
+                dt = self.solve_step(step, t, dt if final else min(dt, self.t_end - t))
+                row = self.observe(step, t, dt)
                 bad = [k for k, v in row.items() if not math.isfinite(v)]
                 if bad:
                     raise RunFailure(step, t, f"non-finite {', '.join(bad)}")
                 rows.append(row)
                 if writer:
                     writer.row(row)
-                if shapes and (step % self.scene["output.every"] == 0 or step == self.nsteps):
+                if shapes and (step % self.scene["output.every"] == 0 or final):
                     shapes.write(t)
                     last_frame = step
-                bar.update(1, row)
-                if step == self.nsteps:
+                    self.frame(writer, step, t)
+                bar.update(t, row)
+                if final:
                     break
+                if step + 1 > self.scene["time.max_steps"]:
+                    raise RunFailure(step, t, f"time.max_steps = {self.scene['time.max_steps']} "
+                                              "reached before time.t_end")
                 x_prev = self.mesh.geometry.x.copy()
-                self.solver.move(self.dt)
+                self.solver.move(dt)
                 finite = bool(np.all(np.isfinite(self.mesh.geometry.x)))
                 if not self.comm.allreduce(finite, op=MPI.LAND):
                     self.mesh.geometry.x[:] = x_prev
-                    raise RunFailure(step + 1, t + self.dt, "non-finite node positions")
+                    raise RunFailure(step + 1, t + dt, "non-finite node positions")
                 ninv = self.inversion.count()
                 if ninv:
                     self.mesh.geometry.x[:] = x_prev
-                    raise RunFailure(step + 1, t + self.dt,
+                    raise RunFailure(step + 1, t + dt,
                                      f"{ninv} inverted element(s) after the update; try a "
                                      "smaller time.dt or a finer mesh")
+                step += 1
+                # t^n = n dt exactly while the nominal step is used (no round-off drift)
+                t = step * self.dt if dt == self.dt and t == (step - 1) * self.dt else t + dt
+                if self.t_end - t < tol:
+                    t = self.t_end
+                # next trial step: back toward the nominal step, within the move limit at the
+                # current speed (so that re-solves are rare)
+                dt = min(self.dt, 1.5 * dt)
+                if self.scene["time.adaptive"] and row["max_speed"] > 0:
+                    dt = min(dt, 0.95 * self.scene["time.max_move"] / row["max_speed"])
         except RunFailure as e:
             bar.close()
             log.error("run stopped at %s; last good state t = %.6g written", e, t)
             if shapes and last_frame != step:
                 shapes.write(t)
+                self.frame(writer, step, t)
             if writer:
                 writer.status("failed", step=e.step, t=e.t, cause=e.cause,
                               last_good_t=t, rows=len(rows))
@@ -207,13 +312,56 @@ class Simulation:
         bar.close()
         wall = time.perf_counter() - t_wall
         if writer:
-            writer.status("finished", steps=self.nsteps, t_end=t, wall_seconds=wall,
-                          rows=len(rows))
+            writer.status("finished", steps=step, t_end=t, wall_seconds=wall,
+                          rows=len(rows), solves=self.solves,
+                          max_self_intersections=self.max_intersections,
+                          timings=dict(self.solver.timings))
             writer.close()
         if shapes:
             shapes.close()
-        log.info("finished %d steps to t = %.6g in %.1f s", self.nsteps, t, wall)
+        log.info("finished %d steps to t = %.6g in %.1f s", step, t, wall)
         return rows
+
+
+#: Automatic contact cutoff in units of the rest gap (paper's mesh: 2.25 x 0.067 R = 0.15 R).
+CUTOFF_PER_GAP = 2.25
+
+
+def contact_params(scene: dict[str, Any], edge: float) -> mcontact.ContactParams:
+    """Contact parameters of a scene; fills the automatic gap, xi and flag distance in place.
+
+    Args:
+        scene: The resolved scene (``contact.*`` keys); updated with the values used.
+        edge: Mean edge length of the mesh (units R).
+    """
+    alpha, alpha_detect = 4.0, 3.0
+    depth = scene["contact.depth"]
+    if not scene["contact.gap"]:
+        gap = 2.0 * edge / 2**depth
+        if scene["contact.cutoff"] and gap > scene["contact.cutoff"] / 2:
+            raise ValueError(
+                f"the mesh is too coarse for contact.cutoff = {scene['contact.cutoff']} at "
+                f"contact.depth = {depth}: the automatic gap (two subdivided point spacings, "
+                f"{gap:.3g}) exceeds half the cutoff; raise contact.depth or contact.cutoff "
+                "(0: automatic), or set contact.gap")
+        scene["contact.gap"] = gap
+    if not scene["contact.cutoff"]:
+        # the truncation follows the contact length scale: the pair count per point stays
+        # bounded under refinement (cost ~ N log N); 2.25 gap = the paper's 0.15 R on its mesh
+        scene["contact.cutoff"] = CUTOFF_PER_GAP * scene["contact.gap"]
+    if not scene["contact.flag_distance"]:
+        scene["contact.flag_distance"] = 2.0 * edge
+    if not scene["contact.xi"]:
+        from forms.pressure import pressure_jump
+
+        scene["contact.xi"] = mcontact.xi_for_gap(pressure_jump(scene["gamma"]), alpha,
+                                                  scene["contact.gap"])
+    xi = scene["contact.xi"]
+    return mcontact.ContactParams(
+        xi=xi, cutoff=scene["contact.cutoff"], alpha=alpha, alpha_detect=alpha_detect,
+        depth=depth,
+        flag_pressure=mcontact.flat_sheet_pressure(xi, alpha_detect,
+                                                   scene["contact.flag_distance"]))
 
 
 class ShapeWriter:
@@ -244,18 +392,22 @@ class ShapeWriter:
 class _progress:
     """A tqdm bar on rank 0 (no-op elsewhere or when disabled)."""
 
-    def __init__(self, total: int, enabled: bool) -> None:
+    def __init__(self, t_end: float, enabled: bool) -> None:
         self.bar = None
         if enabled:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total + 1, unit="step", dynamic_ncols=True, mininterval=1.0)
+            self.bar = tqdm(total=t_end, unit="t_c", dynamic_ncols=True, mininterval=1.0,
+                            bar_format="{l_bar}{bar}| t = {n:.4g}/{total:.4g} [{elapsed}<"
+                                       "{remaining}{postfix}]")
 
-    def update(self, n: int, row: dict[str, float]) -> None:
+    def update(self, t: float, row: dict[str, float]) -> None:
         if self.bar is not None:
-            self.bar.update(n)
-            self.bar.set_postfix(t=f"{row['t']:.4g}", E_b=f"{row['E_b']:.5g}",
-                                 res=f"{row['residual']:.2e}", refresh=False)
+            self.bar.n = t
+            self.bar.set_postfix(step=int(row["step"]), dt=f"{row['dt']:.3g}",
+                                 E_b=f"{row['E_b']:.5g}", res=f"{row['residual']:.2e}",
+                                 refresh=False)
+            self.bar.refresh()
 
     def close(self) -> None:
         if self.bar is not None:

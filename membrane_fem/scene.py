@@ -62,10 +62,37 @@ KEYS: dict[str, Key] = {
                    doc="time step; default 0.0012 / Gamma^2 (0.0012 when Gamma = 0)"),
     "time.t_end": Key(float, REQUIRED, _finite_pos, "a finite number > 0"),
     "time.max_steps": Key(int, 1_000_000, lambda n: n >= 1, ">= 1"),
+    "time.adaptive": Key(bool, True, doc="shorten steps whose largest node displacement would "
+                                         "exceed time.max_move (then grow back to time.dt)"),
+    "time.max_move": Key(float, 0.0, _finite_nonneg, "a finite number >= 0 (0: automatic)",
+                         doc="largest node displacement per step, units R (0: a fifth of the "
+                             "mean edge length, and a quarter of contact.gap with contact)"),
+    "time.dt_min": Key(float, 0.0, _finite_nonneg, "a finite number >= 0 (0: time.dt / 1000)",
+                       doc="the run stops if the step limiter needs a shorter step"),
     "output.every": Key(int, 10, lambda n: n >= 1, "an integer >= 1",
                         doc="write a shape frame every N steps (timeseries: every step)"),
     "output.shapes": Key(bool, True, doc="write the VTX shape series"),
+    "output.snapshots": Key(bool, True, doc="also write each frame as frames/NNNN.npz "
+                                            "(coordinates and cells, numpy)"),
     "contact.enabled": Key(bool, False, doc="tangent-point self-contact"),
+    "contact.gap": Key(float, 0.0, _finite_nonneg, "a finite number >= 0 (0: automatic)",
+                       doc="rest gap of two flat sheets under the pressure jump; sets xi "
+                           "(0: twice the finest contact point spacing)"),
+    "contact.xi": Key(float, 0.0, _finite_nonneg, "a finite number >= 0 (0: from contact.gap)",
+                      doc="tangent-point strength xi (units kappa_b R^(4-alpha)); the paper "
+                          "used 8.89e-7 Gamma, see docs/formulation.md"),
+    "contact.cutoff": Key(float, 0.0, _finite_nonneg, "a finite number >= 0 (0: automatic)",
+                          doc="pairs further apart than r_c (units R) are dropped (0: 2.25 "
+                              "contact.gap, which is the paper's 0.15 R on its 3230-vertex "
+                              "mesh)"),
+    "contact.depth": Key(int, 1, lambda n: 0 <= n <= 6, "an integer in [0, 6]",
+                         doc="nested 1->4 subdivisions of flagged faces (0: none)"),
+    "contact.flag_distance": Key(float, 0.0, _finite_nonneg,
+                                 "a finite number >= 0 (0: twice the mean edge length)",
+                                 doc="faces are subdivided where the alpha = 3 force is that of "
+                                     "a flat sheet this close"),
+    "analysis.intersections": Key(bool, True, doc="self-intersection test at every written "
+                                                  "frame (frames.csv)"),
     "analysis.lmax": Key(int, 0, lambda n: n >= 0, ">= 0 (0: automatic)",
                          doc="degree of the spherical-harmonic fit for mode_amplitude"),
     "analysis.spectrum_lmax": Key(int, 0, lambda n: 0 <= n <= 60, "in [0, 60] (0: off)",
@@ -179,6 +206,11 @@ def resolve(scene: dict[str, Any]) -> dict[str, Any]:
     nsteps = int(round(scene["time.t_end"] / scene["time.dt"]))
     if nsteps > scene["time.max_steps"]:
         raise SceneError(f"{nsteps} steps exceed time.max_steps = {scene['time.max_steps']}")
+    if not scene["time.dt_min"]:
+        scene["time.dt_min"] = scene["time.dt"] / 1000.0
+    if scene["time.dt_min"] > scene["time.dt"]:
+        raise SceneError(f"time.dt_min = {scene['time.dt_min']} exceeds time.dt = "
+                         f"{scene['time.dt']}")
     if scene["initial.kind"] == "mode":
         l, m = scene["initial.l"], scene["initial.m"]
         if abs(m) > l:
@@ -186,9 +218,13 @@ def resolve(scene: dict[str, Any]) -> dict[str, Any]:
     if scene["solver.quadrature_degree"] == 0:
         scene["solver.quadrature_degree"] = 6 if scene["mesh.order"] == 2 else 4
     if scene["contact.enabled"]:
-        raise SceneError("contact.enabled = true: self-contact is not available in this version "
-                         "yet; set contact.enabled = false (the shape may then pass through "
-                         "itself after first contact)")
+        if scene["contact.xi"] == 0 and g == 0:
+            raise SceneError("contact.enabled with gamma = 0: there is no pressure to set xi from "
+                             "contact.gap; give contact.xi > 0")
+        if (scene["contact.gap"] and scene["contact.cutoff"]
+                and scene["contact.gap"] > scene["contact.cutoff"] / 2):
+            raise SceneError(f"contact.gap = {scene['contact.gap']} must be at most half of "
+                             f"contact.cutoff = {scene['contact.cutoff']}")
     return scene
 
 

@@ -84,6 +84,13 @@ BAD = [
     (["--set", "initial.kind=cube"], "initial.kind must be one of"),
     (["--set", "mesh.order=3"], "mesh.order must be one of"),
     (["--set", "initial.l=2", "--set", "initial.m=5"], "|m| <= l"),
+    (["--set", "contact.enabled=true"], "no pressure to set xi"),
+    (["--set", "gamma=1", "--set", "contact.enabled=true", "--set", "contact.gap=0.1",
+      "--set", "contact.cutoff=0.15"], "at most half of contact.cutoff"),
+    (["--set", "gamma=1", "--set", "contact.enabled=true", "--set", "contact.cutoff=0.15"],
+     "too coarse for contact.cutoff"),
+    (["--set", "contact.depth=9"], "contact.depth must be"),
+    (["--set", "time.dt_min=0.01"], "time.dt_min"),
 ]
 
 

@@ -44,3 +44,22 @@ def test_two_ranks_match_serial(tmp_path):
         elif key == "residual":  # a difference of the power terms: relative to their size
             scale = max(np.abs([r[k] for r in a for k in ("D", "dE_b", "dE_p")]))
         assert np.abs(x - y).max() <= 1e-8 * scale, (key, x, y)
+
+
+@pytest.mark.skipif(_mpiexec() is None, reason="no mpiexec next to the interpreter or on PATH")
+def test_contact_independent_of_partition(tmp_path):
+    """Contact energy and node forces (depth 2, flagged faces on both ranks) match serial."""
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+    case = str(Path(__file__).parent / "mpi_contact_case.py")
+    r1 = subprocess.run([sys.executable, case, str(tmp_path / "s.npz")], capture_output=True,
+                        text=True, env=env, timeout=600)
+    assert r1.returncode == 0, r1.stderr
+    r2 = subprocess.run([_mpiexec(), "-n", "2", sys.executable, case, str(tmp_path / "p.npz")],
+                        capture_output=True, text=True, env=env, timeout=600)
+    assert r2.returncode == 0, r2.stderr
+    s, p = np.load(tmp_path / "s.npz"), np.load(tmp_path / "p.npz")
+    assert int(p["ranks"]) == 2 and int(s["nflagged"]) > 0
+    assert int(s["npoints"]) == int(p["npoints"]) and int(s["nflagged"]) == int(p["nflagged"])
+    assert float(p["energy"]) == pytest.approx(float(s["energy"]), rel=1e-10)
+    scale = np.abs(s["grad"]).max()
+    assert np.abs(s["grad"] - p["grad"]).max() <= 1e-10 * scale

@@ -1,0 +1,412 @@
+"""Self-contact: the tangent-point repulsion on a KD-tree with adaptive local subdivision.
+
+No UFL here: the contact force is computed on quadrature points of the surface and returned to
+the geometry nodes as a nodal force, which the solver takes as a load (``MembraneSolver.solve``).
+
+Energy (docs/formulation.md, "Self-contact"; Sassen et al. 2024; the paper's Methods)::
+
+    E_c = xi sum_p sum_{q != p, |y_p - y_q| < r_c} w_p w_q |nu_p . (y_p - y_q)|^alpha
+                                                              / |y_p - y_q|^(2 alpha)
+
+Sign convention: ``xi >= 0``, so ``E_c >= 0`` and grows as two sheets approach; the contact force
+``f = -dE_c/dX`` repels. (The paper's ``xi = -8.89e-7 Gamma`` is the same magnitude with the
+opposite sign convention.) Units: lengths in R, energy in kappa_b, so ``xi`` carries
+``kappa_b R^(4 - alpha)``.
+
+Quadrature: vertex quadrature with barycentric weights, ``w_p = sum_faces |face|/3``, and
+area-weighted unit normals ``nu_p``. A subdivided face puts its points at the corners of its four
+children (positions and normals from the parent face's geometry map, so P2 meshes give points
+on the curved surface). Points are identified across faces and ranks by a canonical key (the
+global ids of the parent face's corners with nonzero integer barycentric coordinates).
+
+Force: the exact derivative of E_c with respect to the point positions, holding the normals
+``nu_p`` and weights ``w_p`` fixed ("frozen-geometry" gradient; it includes both slots of every
+pair, i.e. it is the paper's one-sided force plus its reaction). The neglected normal and
+weight variations are measured in tests/test_contact.py and docs/formulation.md. The point
+gradient goes back to the geometry nodes by the transpose of the geometry map, which is exact:
+``dE/dX_a = sum_p N_a(xi_p) dE/dy_p``.
+
+Adaptive refinement (the paper's algorithm): a detection pass with ``alpha_detect`` (3) on the
+current points flags faces where the detection force per unit area exceeds ``flag_pressure``;
+flagged faces are split into four, up to ``depth`` times; the force with ``alpha`` (4) is then
+computed on the final points. ``depth = 0``: no refinement, ``alpha`` on the vertices.
+
+MPI: each rank contributes the points of its owned cells, exchanges the contributions that lie
+within ``r_c`` of another rank's bounding box, merges them by key, and computes complete forces
+for every point it contributes to. Each point's energy and node force is counted once, by the
+lowest contributing rank. The result does not depend on the partition (up to round-off).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+from mpi4py import MPI
+from scipy.spatial import cKDTree
+
+from membrane_fem import _backend
+
+_backend.require_dolfinx()
+
+import basix
+from dolfinx import la
+
+from membrane_fem.geometry import geometry_dofmap, geometry_order
+
+#: The paper's contact strength per unit Gamma (magnitude), Methods.
+XI_PER_GAMMA_PAPER = 8.89e-7
+
+
+def flat_sheet_pressure(xi: float, alpha: float, gap: float) -> float:
+    """Repulsive force per unit area between two parallel planes ``gap`` apart (both slots).
+
+    ``E/A = 2 pi xi gap^(2 - alpha) / (alpha - 1)`` (no cutoff), so
+    ``P = 2 pi xi (alpha - 2) / (alpha - 1) gap^(1 - alpha)``.
+    """
+    return 2.0 * np.pi * xi * (alpha - 2.0) / (alpha - 1.0) * gap ** (1.0 - alpha)
+
+
+def xi_for_gap(pressure: float, alpha: float, gap: float) -> float:
+    """The strength at which two parallel planes pushed by ``pressure`` rest ``gap`` apart."""
+    return pressure / flat_sheet_pressure(1.0, alpha, gap)
+
+
+@dataclasses.dataclass(frozen=True)
+class ContactParams:
+    """Parameters of the tangent-point contact (units: R, kappa_b).
+
+    Attributes:
+        xi: Strength (>= 0).
+        cutoff: Pairs further apart than this are dropped (r_c, default 0.15 R).
+        alpha: Exponent of the applied force (paper: 4).
+        alpha_detect: Exponent of the detection pass (paper: 3).
+        depth: Maximum number of nested 1->4 subdivisions of flagged faces (0: none).
+        flag_pressure: A face is subdivided where the detection force per unit area at one of its
+            points exceeds this (units kappa_b / R^3).
+    """
+
+    xi: float
+    cutoff: float = 0.15
+    alpha: float = 4.0
+    alpha_detect: float = 3.0
+    depth: int = 1
+    flag_pressure: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.xi) and self.xi >= 0):
+            raise ValueError(f"contact xi must be finite and >= 0, got {self.xi}")
+        if not (np.isfinite(self.cutoff) and self.cutoff > 0):
+            raise ValueError(f"contact cutoff must be > 0, got {self.cutoff}")
+        if not (self.alpha > 2 and self.alpha_detect > 2):
+            raise ValueError("contact exponents must be > 2 (the energy of two sheets diverges "
+                             "with the gap only for alpha > 2)")
+        if not 0 <= self.depth <= 6:
+            raise ValueError(f"contact depth must be in [0, 6], got {self.depth}")
+
+
+@dataclasses.dataclass
+class ContactResult:
+    """One contact evaluation.
+
+    Attributes:
+        energy: E_c (global, all ranks).
+        node_grad: dE_c/dX on the local geometry nodes (owned and ghost), shape (n_nodes, 3).
+        npoints: Quadrature points of the final level (global).
+        npairs: Pairs within the cutoff evaluated on the final level (global).
+        nflagged: Faces of the coarse mesh subdivided at least once (global).
+        max_pressure: Largest contact force per unit area at a point (global).
+        seconds: Wall time of the evaluation on this rank.
+    """
+
+    energy: float
+    node_grad: np.ndarray
+    npoints: int
+    npairs: int
+    nflagged: int
+    max_pressure: float
+    seconds: float
+
+
+@dataclasses.dataclass
+class _Points:
+    """Merged quadrature points of one level (those this rank knows about)."""
+
+    y: np.ndarray  # (n, 3) positions
+    nu: np.ndarray  # (n, 3) unit normals
+    w: np.ndarray  # (n,) weights (areas)
+    local: np.ndarray  # (n,) bool: this rank contributes to the point (its force is complete)
+    owned: np.ndarray  # (n,) bool: this rank counts the point's energy and node force
+    contrib_point: np.ndarray  # (c,) merged point of each of this rank's contributions
+
+
+class TangentPointContact:
+    """Tangent-point self-contact on a dolfinx surface mesh (P1 or P2 geometry).
+
+    Args:
+        mesh: The moving surface mesh; positions are read from ``mesh.geometry.x`` per call.
+        params: Contact parameters.
+    """
+
+    def __init__(self, mesh, params: ContactParams) -> None:
+        self.mesh = mesh
+        self.params = params
+        self.comm: MPI.Comm = mesh.comm
+        self.order = geometry_order(mesh)
+        self.element = basix.create_element(basix.ElementFamily.P, basix.CellType.triangle,
+                                            self.order, basix.LagrangeVariant.equispaced)
+        ncells = mesh.topology.index_map(2).size_local
+        self.dofmap = np.asarray(geometry_dofmap(mesh))[:ncells]
+        gid = np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)
+        self.corner_gid = gid[self.dofmap[:, :3]]
+        self.Q = 2 ** params.depth  # integer barycentric denominator
+        self.imap = mesh.geometry.index_map()
+        self._grad_vec = la.vector(self.imap, 3)
+        self._geom: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    # ---------------------------------------------------------------- geometry of subfaces
+    def _level0(self) -> tuple[np.ndarray, np.ndarray]:
+        n = len(self.dofmap)
+        corners = np.broadcast_to(np.eye(3, dtype=np.int64) * self.Q, (n, 3, 3)).copy()
+        return np.arange(n), corners
+
+    def _map(self, cells: np.ndarray, bary: np.ndarray):
+        """Positions, unit normals and area elements at integer barycentric points."""
+        lam = bary / float(self.Q)
+        ref = lam[:, 1:3]  # basix reference triangle: v0 = (0,0), v1 = (1,0), v2 = (0,1)
+        tab = self.element.tabulate(1, np.ascontiguousarray(ref))
+        phi, dphi = tab[0, :, :, 0], tab[1:3, :, :, 0]
+        X = self.mesh.geometry.x[self.dofmap[cells]]  # (n, ndofs, 3)
+        y = np.einsum("na,nai->ni", phi, X)
+        t1 = np.einsum("na,nai->ni", dphi[0], X)
+        t2 = np.einsum("na,nai->ni", dphi[1], X)
+        nrm = np.cross(t1, t2)
+        jac = np.linalg.norm(nrm, axis=1)
+        return y, nrm / jac[:, None], jac, phi
+
+    def _subface_areas(self, cells: np.ndarray, corners: np.ndarray) -> np.ndarray:
+        """Areas of subfaces (3-point Gauss rule on the parent face's map)."""
+        S = len(cells)
+        if S == 0:
+            return np.zeros(0)
+        gauss = np.array([[4, 1, 1], [1, 4, 1], [1, 1, 4]]) / 6.0
+        # barycentric (w.r.t. the parent) of the Gauss points: sum_k g_k corner_k
+        pts = np.einsum("gk,skj->sgj", gauss, corners.astype(float)).reshape(-1, 3)
+        _, _, jac, _ = self._map(np.repeat(cells, 3), pts)
+        e1 = (corners[:, 1] - corners[:, 0])[:, 1:]
+        e2 = (corners[:, 2] - corners[:, 0])[:, 1:]
+        ref_area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) / self.Q**2
+        return ref_area * jac.reshape(S, 3).mean(axis=1)
+
+    def _keys(self, cells: np.ndarray, bary: np.ndarray) -> np.ndarray:
+        """Canonical point keys (g0, b0, g1, b1, g2, b2): corners with b > 0 sorted by global id."""
+        g = self.corner_gid[cells]
+        big = np.iinfo(np.int64).max
+        order = np.argsort(np.where(bary > 0, g, big), axis=1, kind="stable")
+        gs = np.take_along_axis(g, order, axis=1)
+        bs = np.take_along_axis(bary, order, axis=1)
+        gs = np.where(bs > 0, gs, -1)
+        return np.stack([gs[:, 0], bs[:, 0], gs[:, 1], bs[:, 1], gs[:, 2], bs[:, 2]], axis=1)
+
+    # ---------------------------------------------------------------- points of a level
+    def _points(self, cells: np.ndarray, corners: np.ndarray):
+        """Merge the corner contributions of the subfaces (cells, corners) across ranks."""
+        S = len(cells)
+        ccell = np.repeat(cells, 3)
+        cbary = corners.reshape(-1, 3)
+        area = self._subface_areas(cells, corners)
+        if S:
+            y, nu, _, phi = self._map(ccell, cbary)
+        else:
+            y, nu, phi = np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, self.dofmap.shape[1]))
+        w = np.repeat(area / 3.0, 3)
+        mine = {"key": self._keys(ccell, cbary), "y": y, "wn": nu * w[:, None], "w": w,
+                "rank": np.full(len(w), self.comm.rank, dtype=np.int64)}
+        parts = [mine]
+        if self.comm.size > 1:
+            parts += self._exchange(mine)
+        key = np.concatenate([q["key"] for q in parts])
+        ally = np.concatenate([q["y"] for q in parts])
+        allwn = np.concatenate([q["wn"] for q in parts])
+        allw = np.concatenate([q["w"] for q in parts])
+        rank = np.concatenate([q["rank"] for q in parts])
+        inv, first = _group(key)
+        n = len(first)
+        wsum = np.bincount(inv, allw, minlength=n)
+        wn = np.stack([np.bincount(inv, allwn[:, k], minlength=n) for k in range(3)], axis=1)
+        nu_p = wn / np.maximum(np.linalg.norm(wn, axis=1), 1e-300)[:, None]
+        owner = np.full(n, np.iinfo(np.int64).max)
+        np.minimum.at(owner, inv, rank)
+        local = np.zeros(n, dtype=bool)
+        local[inv[: len(w)]] = True
+        pts = _Points(y=ally[first], nu=nu_p, w=wsum, local=local,
+                      owned=owner == self.comm.rank, contrib_point=inv[: len(w)])
+        return pts, ccell, phi
+
+    def _exchange(self, mine: dict) -> list[dict]:
+        """Send each rank the contributions within the cutoff of its bounding box."""
+        comm = self.comm
+        y = mine["y"]
+        box = (np.vstack([y.min(axis=0), y.max(axis=0)]) if len(y)
+               else np.array([[np.inf] * 3, [-np.inf] * 3]))
+        boxes = comm.allgather(box)
+        margin = 1.01 * self.params.cutoff + 1e-12
+        out = []
+        for r, b in enumerate(boxes):
+            if r == comm.rank:
+                out.append(None)
+                continue
+            sel = np.all((y >= b[0] - margin) & (y <= b[1] + margin), axis=1)
+            out.append({k: v[sel] for k, v in mine.items()})
+        got = comm.alltoall(out)
+        return [g for r, g in enumerate(got) if r != comm.rank and len(g["w"])]
+
+    # ---------------------------------------------------------------- kernel
+    def _pairs(self, pts: _Points) -> np.ndarray:
+        if len(pts.y) < 2:
+            return np.zeros((0, 2), dtype=np.int64)
+        pairs = cKDTree(pts.y).query_pairs(self.params.cutoff, output_type="ndarray")
+        keep = pts.local[pairs[:, 0]] | pts.local[pairs[:, 1]]
+        return pairs[keep]
+
+    def _kernel(self, pts: _Points, pairs: np.ndarray, alpha: float):
+        """Energy share of this rank and the point gradient (complete on local points)."""
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = pts.y[i] - pts.y[j]
+        nu_i, nu_j = pts.nu[i], pts.nu[j]
+        r2 = np.einsum("ij,ij->i", d, d)
+        s_ij = np.einsum("ij,ij->i", nu_i, d)
+        s_ji = -np.einsum("ij,ij->i", nu_j, d)
+        inv = _power(1.0 / r2, alpha)  # r^(-2 alpha)
+        # p = sgn(s) |s|^(alpha - 1), so that K = |s|^alpha / r^(2 alpha) = s p inv
+        p_ij = s_ij * _power(np.abs(s_ij), alpha - 2.0)
+        p_ji = s_ji * _power(np.abs(s_ji), alpha - 2.0)
+        K_ij = s_ij * p_ij * inv
+        K_ji = s_ji * p_ji * inv
+        ww = self.params.xi * pts.w[i] * pts.w[j]
+        energy = float(np.dot(ww, pts.owned[i] * K_ij + pts.owned[j] * K_ji))
+        # d/dy_i [K_ij + K_ji] with d = y_i - y_j: ds_ij/dy_i = nu_i, ds_ji/dy_i = -nu_j,
+        # dr2/dy_i = 2 d:  alpha r^(-2 alpha) (p_ij nu_i - p_ji nu_j) - 2 alpha (K_ij + K_ji) d / r2
+        c1 = (alpha * ww * inv)[:, None]
+        c3 = (-2.0 * alpha * ww * (K_ij + K_ji) / r2)[:, None]
+        g = c1 * (p_ij[:, None] * nu_i - p_ji[:, None] * nu_j) + c3 * d
+        n = len(pts.w)
+        grad = np.stack([np.bincount(i, g[:, k], minlength=n) - np.bincount(j, g[:, k], minlength=n)
+                         for k in range(3)], axis=1)
+        return energy, grad
+
+    # ---------------------------------------------------------------- the algorithm
+    def evaluate(self, *, flags: list[np.ndarray] | None = None,
+                 frozen: bool = False) -> ContactResult:
+        """Energy and node gradient at the current positions.
+
+        Args:
+            flags: Optional fixed refinement (one boolean array per level, over that level's
+                subfaces), e.g. to take finite differences with the subdivision frozen. Default:
+                detected with the ``alpha_detect`` pass.
+            frozen: Reuse the normals and weights of the previous evaluation (same ``flags``),
+                so that the returned gradient is the exact gradient of the returned energy.
+                For consistency tests only.
+        """
+        tick = time.perf_counter()
+        p = self.params
+        cells, corners = self._level0()
+        self.last_flags: list[np.ndarray] = []
+        flagged_cells = np.zeros(len(self.dofmap), dtype=bool)
+        for level in range(p.depth + 1):
+            pts, ccell, phi = self._points(cells, corners)
+            if frozen:
+                pts.nu, pts.w = self._geom[level]
+            else:
+                self._geom[level] = (pts.nu, pts.w)
+            pairs = self._pairs(pts)
+            if level == p.depth:
+                break
+            if flags is not None:
+                flag = flags[level]
+            else:
+                _, gdet = self._kernel(pts, pairs, p.alpha_detect)
+                press = np.linalg.norm(gdet, axis=1) / np.maximum(pts.w, 1e-300)
+                hot = pts.local & (press > p.flag_pressure)
+                flag = hot[pts.contrib_point].reshape(-1, 3).any(axis=1)
+            self.last_flags.append(flag)
+            if not self.comm.allreduce(bool(flag.any()), op=MPI.LOR):
+                break
+            flagged_cells[cells[flag]] = True
+            cells, corners = _split(cells, corners, flag)
+        energy, grad = self._kernel(pts, pairs, p.alpha)
+        # node gradient: transpose of the geometry map, once per point (by its owner), using the
+        # first of this rank's contributions to that point
+        ncon = len(pts.contrib_point)
+        first = np.full(len(pts.w), -1)
+        first[pts.contrib_point[::-1]] = np.arange(ncon)[::-1]
+        use = np.flatnonzero(pts.owned & (first >= 0))
+        c = first[use]
+        nodes = self.dofmap[ccell[c]]  # (m, ndofs)
+        contrib = phi[c][:, :, None] * grad[use][:, None, :]  # (m, ndofs, 3)
+        nn = self.imap.size_local + self.imap.num_ghosts
+        node_grad = np.stack([np.bincount(nodes.ravel(), contrib[:, :, k].ravel(), minlength=nn)
+                              for k in range(3)], axis=1)
+        vec = self._grad_vec
+        vec.array[:] = node_grad.ravel()
+        vec.scatter_reverse(la.InsertMode.add)
+        vec.scatter_forward()
+        node_grad = vec.array.reshape(-1, 3).copy()
+        press = np.linalg.norm(grad, axis=1) / np.maximum(pts.w, 1e-300)
+        comm = self.comm
+        return ContactResult(
+            energy=comm.allreduce(energy, op=MPI.SUM),
+            node_grad=node_grad,
+            npoints=comm.allreduce(int(pts.owned.sum()), op=MPI.SUM),
+            npairs=comm.allreduce(int(np.sum(pts.owned[pairs[:, 0]])), op=MPI.SUM),
+            nflagged=comm.allreduce(int(flagged_cells.sum()), op=MPI.SUM),
+            max_pressure=comm.allreduce(float(press[pts.owned].max(initial=0.0)), op=MPI.MAX),
+            seconds=time.perf_counter() - tick)
+
+
+def _power(x: np.ndarray, a: float) -> np.ndarray:
+    """x**a, by repeated multiplication for small integer exponents (much faster than pow)."""
+    k = int(round(a))
+    if k == a and 0 <= k <= 8:
+        out = np.ones_like(x)
+        base = x.copy()
+        while k:
+            if k & 1:
+                out *= base
+            k >>= 1
+            if k:
+                base *= base
+        return out
+    return np.power(x, a)
+
+
+def _split(cells: np.ndarray, corners: np.ndarray, flag: np.ndarray):
+    """Replace flagged subfaces by their four children (integer barycentric midpoints)."""
+    keep_c, keep_k = cells[~flag], corners[~flag]
+    fc, fk = cells[flag], corners[flag]
+    a, b, c = fk[:, 0], fk[:, 1], fk[:, 2]
+    ab, bc, ca = (a + b) // 2, (b + c) // 2, (c + a) // 2
+    kids = np.stack([np.stack([a, ab, ca], 1), np.stack([ab, b, bc], 1),
+                     np.stack([ca, bc, c], 1), np.stack([ab, bc, ca], 1)], axis=1)
+    return (np.concatenate([keep_c, np.repeat(fc, 4)]),
+            np.concatenate([keep_k, kids.reshape(-1, 3, 3)]))
+
+
+def _group(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Group equal rows: (inverse index of each row, index of one row per group)."""
+    if len(keys) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    order = np.lexsort(keys.T[::-1])
+    sk = keys[order]
+    new = np.ones(len(keys), dtype=bool)
+    new[1:] = np.any(sk[1:] != sk[:-1], axis=1)
+    gid = np.cumsum(new) - 1
+    inv = np.empty(len(keys), dtype=np.int64)
+    inv[order] = gid
+    return inv, order[new]
+
+
+def load_vector(node_grad: np.ndarray, node_of_dof: np.ndarray) -> np.ndarray:
+    """The contact force -dE_c/dX as a nodal virtual-work vector in the velocity space layout."""
+    return -node_grad[node_of_dof].ravel()

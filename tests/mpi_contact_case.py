@@ -1,0 +1,44 @@
+"""Contact on two curved sheets, serial or under mpiexec: energy and node forces to a .npz file.
+
+Usage: python tests/mpi_contact_case.py OUT.npz
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from membrane_fem.contact import ContactParams, TangentPointContact  # noqa: E402
+from membrane_fem.geometry import create_surface_mesh  # noqa: E402
+from sheets import two_sheets  # noqa: E402
+
+
+def main(out: str) -> None:
+    comm = MPI.COMM_WORLD
+    x = c = None
+    if comm.rank == 0:
+        x, c = two_sheets(10, 1.0, 0.08, order=2, bend=0.4, offset=0.02)
+    mesh = create_surface_mesh(comm, x, c, 2)
+    ct = TangentPointContact(mesh, ContactParams(xi=1e-4, depth=2, cutoff=0.3,
+                                                 flag_pressure=0.02))
+    res = ct.evaluate()
+    im = mesh.geometry.index_map()
+    own = im.size_local
+    gid = np.asarray(mesh.geometry.input_global_indices)[:own]
+    parts = comm.gather((gid, res.node_grad[:own]), root=0)
+    if comm.rank == 0:
+        n = sum(len(p[0]) for p in parts)
+        grad = np.zeros((n, 3))
+        for g, v in parts:
+            grad[g] = v
+        np.savez(out, energy=res.energy, grad=grad, npoints=res.npoints,
+                 nflagged=res.nflagged, ranks=comm.size)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])

@@ -1,0 +1,195 @@
+"""Tangent-point contact (membrane_fem/contact.py): energy, force consistency, resting gap."""
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from membrane_fem.contact import (ContactParams, TangentPointContact, flat_sheet_pressure,
+                                  xi_for_gap)
+from membrane_fem.geometry import create_surface_mesh
+from meshes.sphere import sphere_arrays
+from sheets import sheet, two_sheets
+
+
+def _mesh(x, cells, order=2):
+    return create_surface_mesh(MPI.COMM_SELF, x, cells, order)
+
+
+def _plate_over_floor(n: int, gap: float, order: int = 2):
+    """A unit plate (normal +z) ``gap`` above a larger floor (normal -z), lattices offset."""
+    x1, c1 = sheet(int(n * 1.6), 1.6, order, 0.0, flip=True)
+    x2, c2 = sheet(n, 1.0, order, 0.0)
+    s = 1.0 / n
+    x2 = x2 + np.array([0.3 * s, 0.37 * s, gap])
+    mesh = _mesh(np.vstack([x1, x2]), np.vstack([c1, c2 + len(x1)]), order)
+    plate = np.asarray(mesh.geometry.input_global_indices) >= len(x1)
+    return mesh, plate
+
+
+def brute_force_energy(y, nu, w, xi, alpha, cutoff):
+    """All-pairs reference of the vertex-quadrature energy."""
+    d = y[:, None, :] - y[None, :, :]
+    r2 = np.einsum("ijk,ijk->ij", d, d)
+    s = np.einsum("ik,ijk->ij", nu, d)
+    np.fill_diagonal(r2, 1.0)
+    K = np.abs(s) ** alpha / r2**alpha
+    K[(r2 >= cutoff**2) | np.eye(len(y), dtype=bool)] = 0.0
+    return xi * np.einsum("i,j,ij->", w, w, K)
+
+
+def test_energy_matches_all_pairs_reference():
+    """KD-tree pairs, cutoff and point merging reproduce an all-pairs sum on a bumpy sphere."""
+    x, c = sphere_arrays(412, 1)
+    rng = np.random.default_rng(3)
+    x = x * (1 + 0.05 * rng.standard_normal((len(x), 1)))
+    mesh = _mesh(x, c, 1)
+    ct = TangentPointContact(mesh, ContactParams(xi=1.0, cutoff=0.4, depth=0))
+    res = ct.evaluate()
+    X = mesh.geometry.x
+    cells = ct.dofmap
+    fn = np.cross(X[cells[:, 1]] - X[cells[:, 0]], X[cells[:, 2]] - X[cells[:, 0]]) / 2
+    area = np.linalg.norm(fn, axis=1)
+    w = np.zeros(len(X))
+    nrm = np.zeros_like(X)
+    for k in range(3):
+        np.add.at(w, cells[:, k], area / 3)
+        np.add.at(nrm, cells[:, k], fn / 3)
+    nu = nrm / np.linalg.norm(nrm, axis=1)[:, None]
+    ref = brute_force_energy(X, nu, w, 1.0, 4.0, 0.4)
+    assert res.energy == pytest.approx(ref, rel=1e-12)
+    assert res.npoints == len(X)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_parallel_sheets_continuum_limit(order):
+    """Resolved lattice (spacing = gap / 2): energy and force of two planes within 1% and 2%."""
+    gap, xi, alpha = 0.04, 1e-5, 4.0
+    mesh, plate = _plate_over_floor(48, gap, order)
+    res = TangentPointContact(mesh, ContactParams(xi=xi, cutoff=0.2, depth=0)).evaluate()
+    force = -res.node_grad[plate, 2].sum()
+    assert force == pytest.approx(flat_sheet_pressure(xi, alpha, gap), rel=0.02)
+    energy = 2 * np.pi * xi * gap ** (2 - alpha) / (alpha - 1)  # per plate area (unit plate)
+    assert res.energy == pytest.approx(energy, rel=0.01)
+
+
+@pytest.mark.parametrize("depth", [0, 1, 2])
+def test_force_is_exact_gradient_with_frozen_normals(depth):
+    """Taylor test: the force is the exact position gradient of E_c at fixed normals/weights."""
+    x, c = two_sheets(8, 1.0, 0.1, order=2, bend=0.5, offset=0.013)
+    mesh = _mesh(x, c)
+    ct = TangentPointContact(mesh, ContactParams(xi=1.0, depth=depth, cutoff=2.0,
+                                                 flag_pressure=50.0))
+    res = ct.evaluate()
+    flags = [f.copy() for f in ct.last_flags]
+    assert depth == 0 or flags[0].any()
+    X = mesh.geometry.x
+    x0 = X.copy()
+    direction = np.random.default_rng(0).standard_normal(X.shape)
+    slope = float(np.sum(res.node_grad * direction))
+    errors = []
+    for h in (1e-3, 5e-4, 2.5e-4):
+        X[:] = x0 + h * direction
+        e = ct.evaluate(flags=flags, frozen=True).energy
+        errors.append(abs(e - res.energy - h * slope))
+    X[:] = x0
+    rates = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(rates > 1.9), (errors, rates)
+
+
+@pytest.mark.parametrize("depth", [1, pytest.param(2, marks=pytest.mark.slow)])
+def test_force_vs_full_gradient_on_curved_sheets(depth):
+    """Against the full finite-difference gradient (normals and weights recomputed).
+
+    The neglected normal/weight variation is zero for translations, and a few percent for
+    bending and rotating one of two curved sheets (numbers in docs/formulation.md).
+    """
+    x, c = two_sheets(12, 1.0, 0.1, order=2, bend=0.5, offset=0.013)
+    mesh = _mesh(x, c)
+    ct = TangentPointContact(mesh, ContactParams(xi=1.0, depth=depth, cutoff=2.0,
+                                                 flag_pressure=50.0))
+    res = ct.evaluate()
+    flags = [f.copy() for f in ct.last_flags]
+    X = mesh.geometry.x
+    x0 = X.copy()
+    up = X[:, 2] > 0
+    moves = {}
+    for name, cap in (("z", 1e-8), ("x", 1e-8), ("bump", 0.04), ("rotation", 0.05)):
+        d = np.zeros_like(X)
+        if name == "z":
+            d[up, 2] = 1.0
+        elif name == "x":
+            d[up, 0] = 1.0
+        elif name == "bump":
+            d[up, 2] = np.cos(np.pi * X[up, 0]) * np.cos(np.pi * X[up, 1])
+        else:
+            d[up, 0], d[up, 2] = -X[up, 2], X[up, 0]
+        h = 1e-6
+        X[:] = x0 + h * d
+        ep = ct.evaluate(flags=flags).energy
+        X[:] = x0 - h * d
+        em = ct.evaluate(flags=flags).energy
+        X[:] = x0
+        fd = (ep - em) / (2 * h)
+        moves[name] = abs(np.sum(res.node_grad * d) - fd) / abs(fd)
+        assert moves[name] < cap, moves
+
+
+def _rest_gap(n, depth, gap, load_factor=1.0, steps=250):
+    """Overdamped rigid plate pushed onto the floor by a constant load: final and least gap."""
+    P = 1.0
+    xi = xi_for_gap(P, 4.0, gap)
+    mesh, plate = _plate_over_floor(n, 4 * gap)
+    s_flag = 2.0 / n
+    ct = TangentPointContact(mesh, ContactParams(xi=xi, depth=depth, cutoff=0.2,
+                                                 flag_pressure=flat_sheet_pressure(xi, 3.0,
+                                                                                   s_flag)))
+    X = mesh.geometry.x
+    z0 = X[plate, 2].mean() - 4 * gap
+    dt = 0.1 * gap / (load_factor * P)
+    history = []
+    for _ in range(steps):
+        res = ct.evaluate()
+        fz = -res.node_grad[plate, 2].sum() - load_factor * P
+        X[plate, 2] += dt * fz
+        history.append(X[plate, 2].mean() - z0)
+    return history[-1], min(history), res
+
+
+@pytest.mark.parametrize("depth", [0, 1, pytest.param(2, marks=pytest.mark.slow)])
+def test_plate_rests_at_the_gap_set_by_load_and_xi(depth):
+    """Two sheets driven together stop at the designed gap (2 point spacings), never crossing."""
+    n = 12
+    gap = 2.0 / n / 2**depth
+    final, least, res = _rest_gap(n, depth, gap)
+    assert final == pytest.approx(gap, rel=0.02)
+    assert least > 0.98 * gap
+    assert (res.nflagged > 0) == (depth > 0)
+
+
+def test_plate_under_twice_the_load_rests_closer():
+    """Twice the load: the gap shrinks by 2^(1/3) (alpha = 4) and the sheets still hold."""
+    n, depth = 12, 1
+    gap = 2.0 / n / 2**depth
+    final, least, _ = _rest_gap(n, depth, gap, load_factor=2.0, steps=400)
+    assert final == pytest.approx(gap / 2 ** (1 / 3), rel=0.05)
+    assert least > 0.7 * gap
+
+
+def test_smooth_sphere_flags_nothing():
+    """Far from contact the detection pass flags no face (the refinement is skipped)."""
+    x, c = sphere_arrays(800, 2)
+    mesh = _mesh(x, c)
+    xi = xi_for_gap(16 * np.pi, 4.0, 0.07)
+    res = TangentPointContact(mesh, ContactParams(
+        xi=xi, depth=1, flag_pressure=flat_sheet_pressure(xi, 3.0, 0.27))).evaluate()
+    assert res.nflagged == 0
+    assert res.max_pressure < 1e-3 * 16 * np.pi
+
+
+def test_bad_parameters():
+    with pytest.raises(ValueError, match="xi"):
+        ContactParams(xi=-1.0)
+    with pytest.raises(ValueError, match="depth"):
+        ContactParams(xi=1.0, depth=7)
+    with pytest.raises(ValueError, match="exponents"):
+        ContactParams(xi=1.0, alpha=2.0)

@@ -1,0 +1,55 @@
+"""Self-contact in a run: a Gamma = 1 collapse holds with contact and crosses itself without."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from test_cli import _cli, _rows
+
+SMALL = ["--set", "mesh.vertices=412", "--set", "time.t_end=0.07", "--set", "output.every=5",
+         "--set", "contact.cutoff=0", "--no-progress"]
+
+
+def _frames(path):
+    with open(path / "frames.csv") as f:
+        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def test_collapse_with_and_without_contact(tmp_path):
+    """412 vertices to t = 0.07: contact engages (faces flagged, E_c > 0) and no written frame
+    intersects itself; the same run without contact passes through itself."""
+    on, off = tmp_path / "on", tmp_path / "off"
+    r = _cli("run", "collapse", "--out", str(on), *SMALL)
+    assert r.returncode == 0, r.stderr
+    rows = _rows(on / "timeseries.csv")
+    flagged = [row for row in rows if row["contact_flagged"] > 0]
+    assert flagged and flagged[0]["t"] < 0.06
+    assert max(row["E_c"] for row in rows) > 1.0
+    frames = _frames(on)
+    assert len(frames) > 10 and all(f["self_intersections"] == 0 for f in frames)
+    assert json.loads((on / "status.json").read_text())["max_self_intersections"] == 0
+    snap = np.load(on / "frames" / f"{len(frames) - 1:04d}.npz")
+    assert snap["x"].shape[1] == 3 and snap["cells"].shape[1] == 6
+    # the contact force's power is in the budget: dE_c = -<f_c, v> is nonzero once in contact
+    assert any(abs(row["dE_c"]) > 0 for row in flagged)
+
+    r = _cli("run", "collapse", "--out", str(off), *SMALL, "--set", "contact.enabled=false")
+    assert r.returncode == 0, r.stderr
+    assert max(f["self_intersections"] for f in _frames(off)) > 0
+
+
+@pytest.mark.slow
+def test_paper_mesh_collapse_never_intersects(tmp_path):
+    """The shipped collapse scene (Gamma = 1, 3230 vertices): through first contact into
+    smoothing (E_b falling), no self-intersection at any written frame."""
+    out = tmp_path / "collapse"
+    r = _cli("run", "collapse", "--out", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    rows = _rows(out / "timeseries.csv")
+    first = next(i for i, row in enumerate(rows) if row["contact_flagged"] > 0)
+    assert any(row["dE_b"] < 0 for row in rows[first:])
+    assert all(f["self_intersections"] == 0 for f in _frames(out))
