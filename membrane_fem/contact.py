@@ -359,7 +359,9 @@ class TangentPointContact:
             energy=comm.allreduce(energy, op=MPI.SUM),
             node_grad=node_grad,
             npoints=comm.allreduce(int(pts.owned.sum()), op=MPI.SUM),
-            npairs=comm.allreduce(int(np.sum(pts.owned[pairs[:, 0]])), op=MPI.SUM),
+            npairs=int(round(comm.allreduce(
+                0.5 * float(np.sum(pts.owned[pairs[:, 0]]) + np.sum(pts.owned[pairs[:, 1]])),
+                op=MPI.SUM))),
             nflagged=comm.allreduce(int(flagged_cells.sum()), op=MPI.SUM),
             max_pressure=comm.allreduce(float(press[pts.owned].max(initial=0.0)), op=MPI.MAX),
             seconds=time.perf_counter() - tick)

@@ -188,7 +188,7 @@ class Simulation:
                 raise RunFailure(step, t, f"the step limiter needs dt = {dt:.3g} < time.dt_min "
                                           f"= {dt_min:.3g} (speed {move / dt:.3g}); the shape "
                                           "is moving too fast for the mesh")
-        raise RunFailure(step, t, "the step limiter did not settle in 20 solves")  # pragma: no cover
+        raise RunFailure(step, t, "the step limiter did not settle in 20 solves")
 
     def observe(self, step: int, t: float, dt: float) -> dict[str, float]:
         s = self.solver
@@ -201,7 +201,8 @@ class Simulation:
             row.update({"E_c": self.contact_result.energy,
                         "contact_flagged": self.contact_result.nflagged,
                         "contact_pressure": self.contact_result.max_pressure})
-        row.update({"E_c": row.get("E_c", 0.0), "D": r.D, "dE_b": r.dEb, "dE_p": r.dEp, "dE_c": r.dEc,
+        row.setdefault("E_c", 0.0)
+        row.update({"D": r.D, "dE_b": r.dEb, "dE_p": r.dEp, "dE_c": r.dEc,
                     "residual": r.residual, "area_drift": row["area"] / self.area0 - 1.0,
                     "min_quality": min_quality(self.mesh), "max_speed": self.max_speed()})
         if self.track_mode:

@@ -1,10 +1,10 @@
-"""Contact cost against vertex count on near-contact shapes; writes docs/benchmarks/bench_contact.json.
+"""Contact cost against vertex count on near-contact shapes -> docs/benchmarks/bench_contact.json.
 
 Shape: the unit sphere with its upper half folded into the lower one (two nested caps, the
 inner one a rest gap below the outer, meeting at the equator), so that most of the surface is in
 contact range and faces are flagged. For each mesh the contact is evaluated with the automatic
 parameters of a Gamma = 1 scene (gap 2h/2^depth, cutoff 2.25 gap, depth 1) and, up to
-``--fixed-max`` vertices, with the paper's fixed r_c = 0.15 R. The share of a whole step uses the
+``--fixed-max`` (12208) vertices, with the paper's fixed r_c = 0.15 R. The share of a step uses the
 measured per-step solver time of docs/benchmarks/bench_core.json where it has that mesh.
 
 Usage: ./mf python scripts/bench_contact.py [--sizes 3230 6000 12208 25000 50000] [--repeat 3]
@@ -62,7 +62,7 @@ def measure(n: int, cutoff: float, repeat: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[3230, 6000, 12208, 25000, 50000])
-    ap.add_argument("--fixed-max", type=int, default=25000,
+    ap.add_argument("--fixed-max", type=int, default=12208,
                     help="largest mesh for the fixed r_c = 0.15 R series")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()

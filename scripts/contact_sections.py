@@ -1,8 +1,9 @@
-"""Cross-sections of a collapsing vesicle with and without self-contact (the paper's Fig. 4 contrast).
+"""Cross-sections of a collapsing vesicle without and with self-contact (the paper's Fig. 4).
 
 Reads the ``frames/NNNN.npz`` snapshots and ``frames.csv`` of two run folders and draws, for a
-few common times, the intersection of the surface with a plane through the centroid that
-contains the collapse axis (the principal axis of least extent at the last frame) as red curves;
+few common times, the intersection of the surface with one plane through the centroid that
+contains the collapse axis (the principal axis of least extent of the contact run's last drawn
+frame) as red curves;
 intersecting frames are marked. Writes a PNG (default docs/figures/contact_sections.png).
 
 Usage:
@@ -79,17 +80,19 @@ def main() -> None:
     t_last = min(fr[-1]["t"] for fr in runs.values())
     times = args.times or list(np.linspace(0.6 * t_last, t_last, 4))
     fig, axes = plt.subplots(len(times), 2, figsize=(6.4, 3.0 * len(times)), squeeze=False)
+    # one plane for both runs: through the collapse axis of the contact run's last drawn frame
+    ref = min(runs["with contact"], key=lambda f: abs(f["t"] - times[-1]))
+    c, e_small, e_mid, e_large = frame_axes(np.load(ref["path"])["x"])
     for col, (label, frames) in enumerate(runs.items()):
-        last = np.load(frames[-1]["path"])
-        c, e_small, e_mid, e_large = frame_axes(last["x"])
         for row, t in enumerate(times):
             fr = min(frames, key=lambda f: abs(f["t"] - t))
             data = np.load(fr["path"])
             x, cells = data["x"], data["cells"]
-            segs = section(x, cells, x.mean(axis=0), e_mid)
+            centre = x.mean(axis=0)
+            segs = section(x, cells, centre, e_mid)
             ax = axes[row, col]
-            u = (segs - c) @ e_large
-            v = (segs - c) @ e_small
+            u = (segs - centre) @ e_large
+            v = (segs - centre) @ e_small
             for k in range(len(segs)):
                 ax.plot(u[k], v[k], color="tab:red", lw=1.2)
             ax.set_aspect("equal")

@@ -72,15 +72,20 @@ def test_parallel_sheets_continuum_limit(order):
     assert res.energy == pytest.approx(energy, rel=0.01)
 
 
-@pytest.mark.parametrize("depth", [0, 1, 2])
-def test_force_is_exact_gradient_with_frozen_normals(depth):
-    """Taylor test: the force is the exact position gradient of E_c at fixed normals/weights."""
-    x, c = two_sheets(8, 1.0, 0.1, order=2, bend=0.5, offset=0.013)
+def _curved_pair(n: int, depth: int):
+    """Two facing sheets curved with z = +-0.25 (x^2 + y^2), 0.1 apart, all pairs kept."""
+    x, c = two_sheets(n, 1.0, 0.1, order=2, bend=0.5, offset=0.013)
     mesh = _mesh(x, c)
     ct = TangentPointContact(mesh, ContactParams(xi=1.0, depth=depth, cutoff=2.0,
                                                  flag_pressure=50.0))
     res = ct.evaluate()
-    flags = [f.copy() for f in ct.last_flags]
+    return mesh, ct, res, [f.copy() for f in ct.last_flags]
+
+
+@pytest.mark.parametrize("depth", [0, 1, 2])
+def test_force_is_exact_gradient_with_frozen_normals(depth):
+    """Taylor test: the force is the exact position gradient of E_c at fixed normals/weights."""
+    mesh, ct, res, flags = _curved_pair(8, depth)
     assert depth == 0 or flags[0].any()
     X = mesh.geometry.x
     x0 = X.copy()
@@ -103,12 +108,7 @@ def test_force_vs_full_gradient_on_curved_sheets(depth):
     The neglected normal/weight variation is zero for translations, and a few percent for
     bending and rotating one of two curved sheets (numbers in docs/formulation.md).
     """
-    x, c = two_sheets(12, 1.0, 0.1, order=2, bend=0.5, offset=0.013)
-    mesh = _mesh(x, c)
-    ct = TangentPointContact(mesh, ContactParams(xi=1.0, depth=depth, cutoff=2.0,
-                                                 flag_pressure=50.0))
-    res = ct.evaluate()
-    flags = [f.copy() for f in ct.last_flags]
+    mesh, ct, res, flags = _curved_pair(12, depth)
     X = mesh.geometry.x
     x0 = X.copy()
     up = X[:, 2] > 0

@@ -14,7 +14,8 @@ import pytest
 from test_cli import _rows
 
 ARGS = ["run", "growth", "--set", "mesh.vertices=412", "--set", "time.dt=0.001",
-        "--set", "time.t_end=0.008", "--set", "analysis.spectrum_lmax=4", "--no-progress"]
+        "--set", "time.t_end=0.008", "--set", "analysis.spectrum_lmax=4",
+        "--set", "contact.enabled=true", "--set", "contact.cutoff=0", "--no-progress"]
 
 
 def _mpiexec() -> str | None:
