@@ -15,10 +15,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="membrane-fem", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a scene (a TOML file or a shipped scene name)")
-    run.add_argument("scene", help="scene file, or relax | growth | collapse")
+    run.add_argument("scene", nargs="?", help="scene file, or relax | growth | collapse "
+                     "(with --resume: optional, must match the run)")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scene key (TOML value), repeatable")
-    run.add_argument("--out", required=True, type=Path, help="output folder")
+    run.add_argument("--out", type=Path, help="output folder")
+    run.add_argument("--resume", type=Path, metavar="DIR",
+                     help="continue the run in DIR from its last checkpoint (any rank count; "
+                          "--set time.t_end=... extends it)")
     run.add_argument("--overwrite", action="store_true", help="replace a non-empty --out")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     sub.add_parser("scenes", help="list the shipped scenes")
@@ -36,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     from membrane_fem import scene as sc
     from membrane_fem.log import get_logger
     from membrane_fem.output import OutputError, prepare_folder
+    from membrane_fem.checkpoint import CheckpointError
     from membrane_fem.run import RunFailure, Simulation
 
     log = get_logger()
@@ -46,10 +51,17 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{p.stem:10s} {p.read_text().splitlines()[0].lstrip('# ')}")
         return 0
     try:
-        scene = sc.load(args.scene, sc.parse_set(args.set))
-        out = prepare_folder(comm, args.out, args.overwrite)
-        sim = Simulation(scene, comm)
-    except (sc.SceneError, MeshError, OutputError, ValueError) as e:
+        if args.resume is not None:
+            out = args.resume
+            scene, ck = _resume(args, comm)
+            sim = Simulation(scene, comm, resume=ck)
+        else:
+            if args.scene is None or args.out is None:
+                raise sc.SceneError("run needs SCENE and --out DIR (or --resume DIR)")
+            scene = sc.load(args.scene, sc.parse_set(args.set))
+            out = prepare_folder(comm, args.out, args.overwrite)
+            sim = Simulation(scene, comm)
+    except (sc.SceneError, MeshError, OutputError, CheckpointError, ValueError) as e:
         log.error("error: %s", e)
         return 2
     log.info("scene %s: Gamma = %g, %d vertices, dt = %g, %d steps, %d rank(s) -> %s",
@@ -60,6 +72,37 @@ def main(argv: list[str] | None = None) -> int:
     except RunFailure:
         return 3
     return 0
+
+
+#: Keys a resume may change: extending the run, and nothing that alters its past.
+RESUMABLE = ("time.t_end", "time.max_steps")
+
+
+def _resume(args, comm):
+    """The stored scene (with allowed overrides) and the checkpoint of ``--resume DIR``."""
+    from membrane_fem import checkpoint
+    from membrane_fem import scene as sc
+
+    folder = args.resume
+    stored_path = folder / "scene.toml"
+    if not stored_path.is_file():
+        raise sc.SceneError(f"--resume {folder}: no scene.toml there (not a run folder)")
+    overrides = sc.parse_set(args.set)
+    bad = sorted(set(overrides) - set(RESUMABLE))
+    if bad:
+        raise sc.SceneError(f"--resume may only change {', '.join(RESUMABLE)}; got "
+                            f"{', '.join(bad)}")
+    scene = sc.load(stored_path, overrides)
+    if args.scene is not None:
+        given = sc.load(args.scene)
+        differ = [k for k, v in given.items()
+                  if k not in RESUMABLE and v != scene[k]
+                  and not (v in (0, 0.0) and sc.KEYS[k].default in (0, 0.0))]
+        if differ:
+            raise sc.SceneError(
+                f"scene {args.scene} does not match the run in {folder}: "
+                + ", ".join(f"{k} = {given[k]!r} (run: {scene[k]!r})" for k in differ))
+    return scene, checkpoint.read(folder, comm)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -150,18 +150,24 @@ def mean_edge_length(mesh: dmesh.Mesh) -> float:
 def gather_surface(mesh: dmesh.Mesh) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
     """The whole surface on rank 0: node coordinates and cells in input (global) node numbering.
 
-    Other ranks get ``(None, None)``. Node ids are ``geometry.input_global_indices``, so the
-    result does not depend on the partition.
+    Other ranks get ``(None, None)``. Node ids are ``geometry.input_global_indices`` and cells
+    are in input order (``topology.original_cell_index``), so the result does not depend on the
+    partition and ``create_surface_mesh`` rebuilds the same mesh from it.
     """
     comm = mesh.comm
-    g = geometry_dofmap(mesh)[: owned_cells(mesh)]
+    nc = owned_cells(mesh)
+    g = geometry_dofmap(mesh)[:nc]
     gid = np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)
-    parts = comm.gather((gid, mesh.geometry.x.copy(), gid[g]), root=0)
+    original = np.asarray(mesh.topology.original_cell_index, dtype=np.int64)[:nc]
+    parts = comm.gather((gid, mesh.geometry.x.copy(), gid[g], original), root=0)
     if comm.rank != 0:
         return None, None
     n = 1 + max(int(p[0].max(initial=-1)) for p in parts)
     x = np.zeros((n, 3))
-    for ids, xs, _ in parts:
+    for ids, xs, _, _ in parts:
         x[ids] = xs
-    cells = np.vstack([p[2] for p in parts])
+    m = sum(len(p[3]) for p in parts)
+    cells = np.zeros((m, g.shape[1]), dtype=np.int64)
+    for _, _, cs, orig in parts:  # input cell order: the mesh rebuilds exactly as it was
+        cells[orig] = cs
     return x, cells

@@ -82,16 +82,26 @@ def git_hash() -> str:
     return "unknown"
 
 
+#: Columns of frames.csv.
+FRAME_COLUMNS = ["frame", "step", "t", "self_intersections", "shapes_file"]
+
+
 class RunOutput:
     """Writer for one run folder."""
 
-    def __init__(self, comm: MPI.Comm, folder: Path, scene: dict[str, Any], columns: list[str]):
+    def __init__(self, comm: MPI.Comm, folder: Path, scene: dict[str, Any], columns: list[str],
+                 resume: dict[str, Any] | None = None):
         self.comm = comm
         self.folder = folder
         self.columns = columns
         self._csv = None
         self._writer = None
         self.meta: dict[str, Any] = {}
+        self.nrows = 0
+        self.nframes = 0
+        if resume is not None:
+            self._reopen(scene, resume)
+            return
         if comm.rank == 0:
             from membrane_fem.scene import dumps
 
@@ -113,14 +123,37 @@ class RunOutput:
             self._csv.flush()
             self._frames = open(folder / "frames.csv", "w", newline="")
             self._frames_writer = csv.writer(self._frames)
-            self._frames_writer.writerow(["frame", "step", "t", "self_intersections"])
+            self._frames_writer.writerow(FRAME_COLUMNS)
             self._frames.flush()
-        self.nframes = 0
 
-    def frame(self, step: int, t: float, intersections: int) -> None:
-        """One written shape frame: its index in shapes.bp, step, time, intersection count."""
+    def _reopen(self, scene: dict[str, Any], resume: dict[str, Any]) -> None:
+        """Continue a run folder: keep the rows and frames up to the checkpoint, append after."""
+        self.nrows, self.nframes = int(resume["rows"]), int(resume["frames"])
+        if self.comm.rank != 0:
+            return
+        for name, keep in (("timeseries.csv", self.nrows), ("frames.csv", self.nframes)):
+            path = self.folder / name
+            lines = path.read_text().splitlines(keepends=True)
+            path.write_text("".join(lines[: 1 + keep]))
+        meta_path = self.folder / "meta.json"
+        self.meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+        self.meta.setdefault("resumed", []).append({
+            "step": int(resume["step"]), "t": float(resume["t"]), "ranks": self.comm.size,
+            "command": " ".join(sys.argv),
+            "time": datetime.datetime.now().isoformat(timespec="seconds")})
+        self._write_json("meta.json", self.meta)
+        self.status("running", resumed_at_step=int(resume["step"]))
+        self._csv = open(self.folder / "timeseries.csv", "a", newline="")
+        self._writer = csv.writer(self._csv)
+        self._frames = open(self.folder / "frames.csv", "a", newline="")
+        self._frames_writer = csv.writer(self._frames)
+
+    def frame(self, step: int, t: float, intersections: int, segment: int = 0) -> None:
+        """One written shape frame: its index, step, time, intersection count, shapes file."""
         if self.comm.rank == 0:
-            self._frames_writer.writerow([self.nframes, step, repr(float(t)), intersections])
+            name = "shapes.bp" if segment == 0 else f"shapes.r{segment}.bp"
+            self._frames_writer.writerow([self.nframes, step, repr(float(t)), intersections,
+                                          name])
             self._frames.flush()
         self.nframes += 1
 
@@ -133,6 +166,7 @@ class RunOutput:
         if self._writer is not None:
             self._writer.writerow([repr(float(values.get(c, float("nan")))) for c in self.columns])
             self._csv.flush()
+        self.nrows += 1
 
     def status(self, state: str, **info: Any) -> None:
         if self.comm.rank == 0:

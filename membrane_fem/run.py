@@ -27,10 +27,12 @@ import ufl
 from dolfinx import fem
 
 from meshes.check import MeshError
+from membrane_fem import checkpoint
 from membrane_fem import contact as mcontact
 from membrane_fem import spectral
 from membrane_fem.geometry import (InversionCheck, create_surface_mesh, gather_surface,
-                                   mean_edge_length, min_quality, owned_vertex_positions)
+                                   geometry_order, mean_edge_length, min_quality,
+                                   owned_vertex_positions)
 from membrane_fem.intersect import self_intersections
 from membrane_fem.log import get_logger
 from membrane_fem.output import RunOutput
@@ -79,6 +81,12 @@ def build_mesh(comm: MPI.Comm, scene: dict[str, Any]):
     err, order = comm.bcast((err, order), root=0)
     if err:
         raise MeshError(err)
+    return distribute_mesh(comm, x, cells, order)
+
+
+def distribute_mesh(comm: MPI.Comm, x: np.ndarray | None, cells: np.ndarray | None,
+                    order: int):
+    """Distribute rank-0 arrays and check that dolfinx's cell normals point outward."""
     mesh = create_surface_mesh(comm, x, cells, order)
     # The cell normals dolfinx uses must be the outward ones we checked on rank 0.
     X, n = ufl.SpatialCoordinate(mesh), ufl.CellNormal(mesh)
@@ -91,10 +99,15 @@ def build_mesh(comm: MPI.Comm, scene: dict[str, Any]):
 class Simulation:
     """One scene on one mesh: solver, observables, output."""
 
-    def __init__(self, scene: dict[str, Any], comm: MPI.Comm = MPI.COMM_WORLD) -> None:
+    def __init__(self, scene: dict[str, Any], comm: MPI.Comm = MPI.COMM_WORLD,
+                 resume: dict[str, Any] | None = None) -> None:
         self.scene = scene
         self.comm = comm
-        self.mesh = build_mesh(comm, scene)
+        self.resume = resume
+        if resume is None:
+            self.mesh = build_mesh(comm, scene)
+        else:  # the shape of the checkpoint, on any number of ranks
+            self.mesh = distribute_mesh(comm, resume["x"], resume["cells"], int(resume["order"]))
         self.dt = float(scene["time.dt"])  # nominal step; the limiter may shorten steps
         self.t_end = float(scene["time.t_end"])
         self.nsteps = int(round(self.t_end / self.dt))  # at the nominal step
@@ -214,7 +227,7 @@ class Simulation:
             row.update({f"S_{l}": float(S[l]) for l in range(2, self.spectrum_lmax + 1)})
         return row
 
-    def frame(self, writer: RunOutput | None, step: int, t: float) -> None:
+    def frame(self, writer: RunOutput | None, step: int, t: float, segment: int = 0) -> None:
         """Per-frame diagnostics: self-intersection count (frames.csv), surface snapshot (npz).
 
         ``frames/NNNN.npz`` holds the node coordinates ``x`` and P2 cells in input numbering
@@ -239,36 +252,54 @@ class Simulation:
                             t, n)
                 self._warned = True
         if writer:
-            writer.frame(step, t, n)
+            writer.frame(step, t, n, segment)
 
     def run(self, out: Path | None = None, progress: bool = True) -> list[dict[str, float]]:
         """Run the scene; write to ``out`` if given. Returns the time-series rows."""
-        writer = RunOutput(self.comm, out, self.scene, self.columns) if out else None
+        ck = self.resume
+        writer = RunOutput(self.comm, out, self.scene, self.columns, resume=ck) if out else None
         self.max_intersections, self._warned = 0, False
+        step, t, dt = 0, 0.0, self.dt
+        segment = 0
+        if ck is not None:  # step k is solved again; its row and frame are already written
+            step, t, dt = int(ck["step"]), float(ck["t"]), float(ck["dt_trial"])
+            self.area0, self.solves = float(ck["area0"]), int(ck["solves"])
+            self.max_intersections = int(ck["max_intersections"])
+            segment = int(ck["segment"]) + 1
+            log.info("resuming at step %d, t = %.6g (shape segment %d)", step, t, segment)
         shapes = None
         if out is not None and self.scene["output.shapes"]:
-            shapes = ShapeWriter(self.solver, out / "shapes.bp")
+            name = "shapes.bp" if segment == 0 else f"shapes.r{segment}.bp"
+            shapes = ShapeWriter(self.solver, out / name)
         rows: list[dict[str, float]] = []
         bar = _progress(self.t_end, progress and self.comm.rank == 0)
         t_wall = time.perf_counter()
-        step, t, dt = 0, 0.0, self.dt
         last_frame = -1
+        resumed_step = step if ck is not None else -1
         tol = 1e-9 * self.dt
         try:
             while True:
                 final = self.t_end - t <= tol
-                dt = self.solve_step(step, t, dt if final else min(dt, self.t_end - t))
+                dt_trial = dt if final else min(dt, self.t_end - t)
+                dt = self.solve_step(step, t, dt_trial)
                 row = self.observe(step, t, dt)
                 bad = [k for k, v in row.items() if not math.isfinite(v)]
                 if bad:
                     raise RunFailure(step, t, f"non-finite {', '.join(bad)}")
                 rows.append(row)
-                if writer:
+                if writer and step != resumed_step:
                     writer.row(row)
-                if shapes and (step % self.scene["output.every"] == 0 or final):
+                frame_step = step % self.scene["output.every"] == 0 or final
+                if shapes and frame_step and step != resumed_step:
                     shapes.write(t)
                     last_frame = step
-                    self.frame(writer, step, t)
+                    self.frame(writer, step, t, segment)
+                if writer and frame_step and self.scene["output.checkpoints"]:
+                    checkpoint.write(out, self.mesh, {
+                        "step": step, "t": t, "dt_trial": dt_trial, "area0": self.area0,
+                        "solves": self.solves, "max_intersections": self.max_intersections,
+                        "rows": writer.nrows, "frames": writer.nframes, "segment": segment,
+                        "order": geometry_order(self.mesh)})
                 bar.update(t, row)
                 if final:
                     break
@@ -302,10 +333,10 @@ class Simulation:
             log.error("run stopped at %s; last good state t = %.6g written", e, t)
             if shapes and last_frame != step:
                 shapes.write(t)
-                self.frame(writer, step, t)
+                self.frame(writer, step, t, segment)
             if writer:
                 writer.status("failed", step=e.step, t=e.t, cause=e.cause,
-                              last_good_t=t, rows=len(rows))
+                              last_good_t=t, rows=writer.nrows)
                 writer.close()
             if shapes:
                 shapes.close()
@@ -314,7 +345,7 @@ class Simulation:
         wall = time.perf_counter() - t_wall
         if writer:
             writer.status("finished", steps=step, t_end=t, wall_seconds=wall,
-                          rows=len(rows), solves=self.solves,
+                          rows=writer.nrows, solves=self.solves,
                           max_self_intersections=self.max_intersections,
                           timings=dict(self.solver.timings))
             writer.close()

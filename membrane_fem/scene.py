@@ -72,6 +72,8 @@ KEYS: dict[str, Key] = {
     "output.every": Key(int, 10, lambda n: n >= 1, "an integer >= 1",
                         doc="write a shape frame every N steps (timeseries: every step)"),
     "output.shapes": Key(bool, True, doc="write the VTX shape series"),
+    "output.checkpoints": Key(bool, True, doc="write checkpoint.npz at every frame (for "
+                                                "--resume)"),
     "output.snapshots": Key(bool, True, doc="also write each frame as frames/NNNN.npz "
                                             "(coordinates and cells, numpy)"),
     "contact.enabled": Key(bool, False, doc="tangent-point self-contact"),

@@ -16,7 +16,8 @@ SMALL = ["--set", "mesh.vertices=412", "--set", "time.t_end=0.07", "--set", "out
 
 def _frames(path):
     with open(path / "frames.csv") as f:
-        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+        return [{k: (v if k == "shapes_file" else float(v)) for k, v in r.items()}
+                for r in csv.DictReader(f)]
 
 
 def test_collapse_with_and_without_contact(tmp_path):

@@ -1,0 +1,64 @@
+"""Checkpoints: the whole state of a run in one partition-independent file, written atomically.
+
+The model has no history beyond the shape: the state at step n is the node positions X^n (all
+P2 geometry nodes, in input numbering, with the cells), t^n, the trial step of step n, and the
+bookkeeping of the output folder (rows and frames written, the initial area). Rank 0 gathers it
+and writes ``checkpoint.npz`` through a temporary file and ``os.replace``, so a run killed at any
+moment leaves either the previous checkpoint or the new one, never a torn file. A resume may
+use any number of ranks: the mesh is rebuilt from the stored arrays and distributed anew.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mpi4py import MPI
+
+from membrane_fem.geometry import gather_surface
+
+NAME = "checkpoint.npz"
+
+
+class CheckpointError(RuntimeError):
+    """A missing, unreadable or mismatched checkpoint."""
+
+
+def write(folder: Path, mesh, state: dict[str, Any]) -> None:
+    """Gather the shape and write ``folder/checkpoint.npz`` atomically (rank 0)."""
+    x, cells = gather_surface(mesh)
+    if mesh.comm.rank != 0:
+        return
+    tmp = folder / (NAME + ".tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, x=x, cells=cells, **{k: np.asarray(v) for k, v in state.items()})
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, folder / NAME)
+
+
+def read(folder: Path, comm: MPI.Comm) -> dict[str, Any]:
+    """Load ``folder/checkpoint.npz`` on rank 0 and broadcast it (arrays only on rank 0)."""
+    data, err = None, None
+    if comm.rank == 0:
+        path = Path(folder) / NAME
+        try:
+            with np.load(path) as z:
+                data = {k: z[k] for k in z.files}
+        except FileNotFoundError:
+            err = f"no {NAME} in {folder}: nothing to resume (was output.checkpoint_every 0?)"
+        except Exception as e:  # a torn or foreign file
+            err = (f"{path} is not a readable checkpoint ({type(e).__name__}): torn, or not "
+                   "written by membrane-fem")
+    err = comm.bcast(err, root=0)
+    if err:
+        raise CheckpointError(err)
+    scalars = comm.bcast({k: v.item() for k, v in data.items() if v.ndim == 0}
+                         if comm.rank == 0 else None, root=0)
+    if comm.rank == 0:
+        scalars["x"], scalars["cells"] = data["x"], data["cells"]
+    else:
+        scalars["x"] = scalars["cells"] = None
+    return scalars

@@ -1,0 +1,90 @@
+"""Run every bad input we know of through the CLI and write what the program says to docs/robustness.md.
+
+Each case is run for real (a subprocess of ``membrane-fem run``); the table records the exit code
+and the first error line. The cases are those of tests/test_cli.py (scene values, meshes, output
+folders) and tests/test_checkpoint.py (resumes), so the table and the tests cannot drift apart.
+
+Usage: ./mf python scripts/bad_inputs.py
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+from test_cli import BAD, TINY, _mesh_file  # noqa: E402
+
+DOC = ROOT / "docs" / "robustness.md"
+BEGIN, END = "<!-- bad-inputs:begin -->", "<!-- bad-inputs:end -->"
+
+
+def cli(*args: str) -> tuple[int, str]:
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+    r = subprocess.run([sys.executable, "-m", "membrane_fem.cli", *args], capture_output=True,
+                       text=True, env=env, timeout=900)
+    lines = [ln for ln in r.stderr.splitlines() if "error" in ln.lower() or "stopped" in ln]
+    if not lines:
+        lines = r.stderr.strip().splitlines()[-1:] or [""]
+    return r.returncode, lines[0].replace("[membrane-fem] ", "")
+
+
+def cases(tmp: Path):
+    for extra, _ in BAD:
+        yield "scene value: `" + " ".join(a for a in extra if a != "--set") + "`", \
+            ("run", "relax", "--out", str(tmp / "o"), *TINY, *extra)
+    for kind in ("open", "nonmanifold", "flipped"):
+        path = _mesh_file(tmp, kind)
+        yield f"mesh file: {kind} surface", ("run", "relax", "--out", str(tmp / "o"), *TINY,
+                                             "--set", f"mesh.file='{path}'")
+    yield "unknown scene name", ("run", "nonexistent", "--out", str(tmp / "o"))
+    blocker = tmp / "file"
+    blocker.write_text("x")
+    yield "unwritable output folder", ("run", "relax", "--out", str(blocker / "sub"), *TINY)
+    done = tmp / "done"
+    code, _ = cli("run", "growth", "--out", str(done), *TINY)
+    assert code == 0
+    yield "existing output folder (no --overwrite)", ("run", "relax", "--out", str(done), *TINY)
+    yield "resume with a different scene", ("run", "relax", "--resume", str(done))
+    yield "resume changing gamma", ("run", "--resume", str(done), "--set", "gamma=2")
+    yield "resume of a folder that is not a run", ("run", "--resume", str(tmp))
+    broken = tmp / "broken"
+    broken.mkdir()
+    (broken / "scene.toml").write_text((done / "scene.toml").read_text())
+    (broken / "checkpoint.npz").write_bytes(b"not a checkpoint")
+    yield "resume of a torn checkpoint", ("run", "--resume", str(broken))
+    yield "explicit bending far above its stability limit", (
+        "run", "relax", "--out", str(tmp / "boom"), "--set", "mesh.vertices=412",
+        "--set", "bending.implicit=false", "--set", "time.dt=0.01", "--set", "time.t_end=2.0",
+        "--no-progress")
+
+
+def main() -> None:
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        for what, args in cases(tmp):
+            code, msg = cli(*args)
+            msg = msg.replace(str(tmp), "…").replace("|", "\\|")
+            rows.append(f"| {what} | {code} | {msg} |")
+            print(rows[-1], flush=True)
+            out = tmp / "o"
+            if out.exists():
+                import shutil
+
+                shutil.rmtree(out)
+    table = "\n".join(["| input | exit | what the program says |", "| --- | --- | --- |", *rows])
+    text = DOC.read_text() if DOC.exists() else f"# Robustness\n\n{BEGIN}\n{END}\n"
+    head, rest = text.split(BEGIN)
+    _, tail = rest.split(END)
+    DOC.write_text(f"{head}{BEGIN}\n{table}\n{END}{tail}")
+    print(f"wrote {DOC}")
+
+
+if __name__ == "__main__":
+    main()

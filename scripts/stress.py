@@ -1,0 +1,129 @@
+"""Stability stress sweep: Gamma, time step, mesh and noise amplitude pushed to their limits.
+
+Each case is a real ``membrane-fem run`` of white noise (the ``growth`` scene with overrides) for
+``--steps`` nominal steps, with the step limiter on (default) or off (``time.adaptive=false``).
+Outcome per run:
+
+* finished: exit 0, every row of timeseries.csv finite;
+* stopped: exit 3 with a cause in status.json (a clean, diagnosed stop);
+* blew up: anything else (a crash, a non-finite row that was written, or a hang past
+  ``--timeout`` seconds). The sweep's claim is that this column stays empty.
+
+Writes docs/benchmarks/stress.json and the table in docs/robustness.md.
+
+Usage: ./mf python scripts/stress.py [--quick] [--steps 30] [--timeout 1800]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import itertools
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "docs" / "benchmarks" / "stress.json"
+DOC = ROOT / "docs" / "robustness.md"
+BEGIN, END = "<!-- stress:begin -->", "<!-- stress:end -->"
+
+
+def cases(quick: bool):
+    base = {"gamma": 1.0, "factor": 1, "vertices": 800, "amplitude": 1e-2, "adaptive": True}
+    grid = {"gamma": [0.5, 1.0, 2.0, 5.0], "factor": [1, 2, 4, 8],
+            "vertices": [800, 3230] if quick else [800, 3230, 12208],
+            "amplitude": [1e-3, 1e-2, 0.1], "adaptive": [True, False]}
+    seen = []
+    for key, values in grid.items():  # one factor at a time around the base
+        for v in values:
+            c = dict(base, **{key: v})
+            if c not in seen:
+                seen.append(c)
+    for g, f, a in itertools.product([2.0, 5.0], [4, 8], [False, True]):  # hard corners
+        c = dict(base, gamma=g, factor=f, adaptive=a, amplitude=0.1)
+        if c not in seen:
+            seen.append(c)
+    return seen
+
+
+def run_case(c: dict, steps: int, timeout: float, tmp: Path) -> dict:
+    dt = 0.0012 / c["gamma"] ** 2 * c["factor"]
+    out = tmp / f"run{len(list(tmp.iterdir()))}"
+    args = [sys.executable, "-m", "membrane_fem.cli", "run", "growth", "--out", str(out),
+            "--no-progress", "--set", f"gamma={c['gamma']}", "--set", f"time.dt={dt}",
+            "--set", f"time.t_end={dt * steps}", "--set", f"mesh.vertices={c['vertices']}",
+            "--set", f"initial.amplitude={c['amplitude']}",
+            "--set", f"time.adaptive={'true' if c['adaptive'] else 'false'}",
+            "--set", "output.every=1000000", "--set", "analysis.intersections=false"]
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+    tick = time.perf_counter()
+    try:
+        r = subprocess.run(args, capture_output=True, text=True, env=env, timeout=timeout)
+        code, err = r.returncode, r.stderr
+    except subprocess.TimeoutExpired:
+        code, err = None, "timeout"
+    wall = time.perf_counter() - tick
+    res = dict(c, dt=dt, exit=code, wall_s=round(wall, 1))
+    rows = []
+    if (out / "timeseries.csv").exists():
+        with open(out / "timeseries.csv") as f:
+            rows = list(csv.DictReader(f))
+    finite = all(math.isfinite(float(v)) for r in rows for v in r.values())
+    status = {}
+    if (out / "status.json").exists():
+        status = json.loads((out / "status.json").read_text())
+    res.update(rows=len(rows), t_reached=float(rows[-1]["t"]) if rows else 0.0,
+               min_dt=min((float(r["dt"]) for r in rows), default=float("nan")))
+    if code == 0 and finite:
+        res["outcome"] = "finished"
+    elif code == 3 and status.get("cause") and finite:
+        res["outcome"] = "stopped"
+        res["cause"] = status["cause"]
+    else:
+        res["outcome"] = "blew up"
+        res["cause"] = (err.strip().splitlines() or ["?"])[-1][:200]
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="meshes up to 3230 vertices only")
+    ap.add_argument("--steps", type=int, default=30, help="nominal steps per run")
+    ap.add_argument("--timeout", type=float, default=1800.0)
+    args = ap.parse_args()
+    results = []
+    with tempfile.TemporaryDirectory() as d:
+        for c in cases(args.quick):
+            res = run_case(c, args.steps, args.timeout, Path(d))
+            results.append(res)
+            print(json.dumps(res), flush=True)
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(json.dumps({"steps": args.steps, "runs": results}, indent=2) + "\n")
+    lines = ["| Γ | Δt / nominal | vertices | amplitude | limiter | outcome | t reached | "
+             "min Δt | cause |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in results:
+        lines.append(f"| {r['gamma']} | {r['factor']} | {r['vertices']} | {r['amplitude']} | "
+                     f"{'on' if r['adaptive'] else 'off'} | {r['outcome']} | "
+                     f"{r['t_reached']:.4g} | {r['min_dt']:.3g} | "
+                     f"{r.get('cause', '').replace('|', '/')} |")
+    counts = {k: sum(r["outcome"] == k for r in results) for k in ("finished", "stopped",
+                                                                   "blew up")}
+    summary = (f"{len(results)} runs of {args.steps} nominal steps: {counts['finished']} "
+               f"finished, {counts['stopped']} stopped cleanly, {counts['blew up']} blew up.")
+    text = DOC.read_text()
+    if BEGIN not in text:
+        text += f"\n## Stability stress sweep\n\n{BEGIN}\n{END}\n"
+    head, rest = text.split(BEGIN)
+    _, tail = rest.split(END)
+    DOC.write_text(f"{head}{BEGIN}\n{summary}\n\n" + "\n".join(lines) + f"\n{END}{tail}")
+    print(summary)
+
+
+if __name__ == "__main__":
+    main()

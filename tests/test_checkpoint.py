@@ -1,0 +1,105 @@
+"""Checkpoint and --resume: a run killed with SIGKILL and resumed gives the uninterrupted series."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from test_cli import _cli, _rows
+from test_mpi import _mpiexec
+
+ARGS = ["growth", "--set", "mesh.vertices=412", "--set", "time.dt=0.001",
+        "--set", "time.t_end=0.04", "--set", "output.every=5", "--no-progress"]
+
+
+def _killed_run(out, after_rows: int):
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+    proc = subprocess.Popen([sys.executable, "-m", "membrane_fem.cli", "run", *ARGS,
+                             "--out", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, env=env)
+    series = out / "timeseries.csv"
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        if series.exists() and len(series.read_text().splitlines()) > after_rows:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert (out / "checkpoint.npz").exists()
+
+
+def _compare(a, b, tol):
+    assert [r["step"] for r in a] == [r["step"] for r in b]
+    for key in a[0]:
+        x = np.array([r[key] for r in a])
+        y = np.array([r[key] for r in b])
+        scale = max(np.abs(x).max(), 1e-300)
+        if key == "area_drift":
+            scale = 1.0
+        elif key == "residual":
+            scale = max(np.abs([r[k] for r in a for k in ("D", "dE_b", "dE_p")]))
+        assert np.abs(x - y).max() <= tol * scale, (key, np.abs(x - y).max() / scale)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ck") / "whole"
+    r = _cli("run", *ARGS, "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    return _rows(out / "timeseries.csv"), out
+
+
+def test_sigkill_then_resume_matches_uninterrupted(tmp_path, reference):
+    rows, whole = reference
+    out = tmp_path / "killed"
+    _killed_run(out, after_rows=17)
+    r = _cli("run", "--resume", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert "resuming at step" in r.stderr
+    _compare(rows, _rows(out / "timeseries.csv"), 1e-10)
+    frames = (out / "frames.csv").read_text().splitlines()[1:]
+    steps = [int(line.split(",")[1]) for line in frames]
+    assert steps == sorted(set(steps)) == list(range(0, 41, 5))  # no duplicate, none lost
+    assert (out / "shapes.r1.bp").is_dir() and (out / "shapes.bp").is_dir()
+
+
+@pytest.mark.skipif(_mpiexec() is None, reason="no mpiexec")
+def test_resume_on_two_ranks(tmp_path, reference):
+    rows, _ = reference
+    out = tmp_path / "killed"
+    _killed_run(out, after_rows=12)
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+    r = subprocess.run([_mpiexec(), "-n", "2", sys.executable, "-m", "membrane_fem.cli", "run",
+                        "--resume", str(out), "--no-progress"], capture_output=True, text=True,
+                       env=env, timeout=600)
+    assert r.returncode == 0, r.stderr
+    _compare(rows, _rows(out / "timeseries.csv"), 1e-8)
+
+
+def test_resume_refuses_mismatches(tmp_path, reference):
+    _, whole = reference
+    r = _cli("run", "relax", "--resume", str(whole))
+    assert r.returncode == 2 and "does not match" in r.stderr
+    r = _cli("run", "--resume", str(whole), "--set", "gamma=2")
+    assert r.returncode == 2 and "may only change" in r.stderr
+    r = _cli("run", "--resume", str(tmp_path))
+    assert r.returncode == 2 and "no scene.toml" in r.stderr
+
+
+def test_resume_extends_a_finished_run(tmp_path, reference):
+    rows, whole = reference
+    import shutil
+
+    out = tmp_path / "more"
+    shutil.copytree(whole, out)
+    r = _cli("run", "--resume", str(out), "--set", "time.t_end=0.05", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    longer = _rows(out / "timeseries.csv")
+    assert len(longer) == 51 and longer[-1]["t"] == pytest.approx(0.05)
+    _compare(rows, longer[: len(rows)], 0.0)
