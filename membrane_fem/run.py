@@ -117,6 +117,11 @@ class Simulation:
             implicit=scene["bending.implicit"],
             quadrature_degree=scene["solver.quadrature_degree"])
         self.inversion = InversionCheck(self.mesh)
+        ninv = self.inversion.count()
+        if ninv:
+            raise MeshError(f"the initial shape has {ninv} inverted or degenerate element(s): "
+                            "initial.amplitude is too large for this mesh (or the mesh file is "
+                            "folded)")
         X = ufl.SpatialCoordinate(self.mesh)
         n = ufl.CellNormal(self.mesh)
         dx = self.solver.dx
@@ -179,8 +184,9 @@ class Simulation:
         """Steps 1-3: contact load and Onsager solve at X^n; returns the step length used.
 
         With ``time.adaptive``, a step whose largest node displacement ``dt max|v|`` would exceed
-        ``time.max_move`` is solved again with a shorter ``dt`` (the linearly implicit bending
-        term depends on ``dt``). The run stops below ``time.dt_min``.
+        ``time.max_move``, or whose update would invert an element, is solved again with a
+        shorter ``dt`` (the linearly implicit bending term depends on ``dt``). The run stops
+        below ``time.dt_min``.
         """
         load = self.contact_load()
         max_move, dt_min = self.scene["time.max_move"], self.scene["time.dt_min"]
@@ -195,13 +201,27 @@ class Simulation:
                 return dt
             move = dt * self.max_speed()
             if move <= max_move * (1.0 + 1e-9):
-                return dt
-            dt = 0.9 * dt * max_move / move
+                ninv = self._trial_inversions(dt)
+                if not ninv:
+                    return dt
+                why = f"{ninv} element(s) would invert"
+                dt = 0.25 * dt
+            else:
+                why = f"speed {move / dt:.3g}"
+                dt = 0.9 * dt * max_move / move
             if dt < dt_min:
                 raise RunFailure(step, t, f"the step limiter needs dt = {dt:.3g} < time.dt_min "
-                                          f"= {dt_min:.3g} (speed {move / dt:.3g}); the shape "
-                                          "is moving too fast for the mesh")
+                                          f"= {dt_min:.3g} ({why}); the shape is moving too "
+                                          "fast for the mesh")
         raise RunFailure(step, t, "the step limiter did not settle in 20 solves")
+
+    def _trial_inversions(self, dt: float) -> int:
+        """Inverted elements after a trial update X + dt v (the positions are restored)."""
+        x_prev = self.mesh.geometry.x.copy()
+        self.solver.move(dt)
+        ninv = self.inversion.count()
+        self.mesh.geometry.x[:] = x_prev
+        return ninv
 
     def observe(self, step: int, t: float, dt: float) -> dict[str, float]:
         s = self.solver

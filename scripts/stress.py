@@ -6,6 +6,8 @@ Outcome per run:
 
 * finished: exit 0, every row of timeseries.csv finite;
 * stopped: exit 3 with a cause in status.json (a clean, diagnosed stop);
+* refused: exit 2, the set-up refused the input with a message (e.g. an initial shape whose
+  noise already inverts elements);
 * blew up: anything else (a crash, a non-finite row that was written, or a hang past
   ``--timeout`` seconds). The sweep's claim is that this column stays empty.
 
@@ -85,6 +87,9 @@ def run_case(c: dict, steps: int, timeout: float, tmp: Path) -> dict:
     elif code == 3 and status.get("cause") and finite:
         res["outcome"] = "stopped"
         res["cause"] = status["cause"]
+    elif code == 2:  # refused as bad input before the first step, with a message
+        res["outcome"] = "refused"
+        res["cause"] = (err.strip().splitlines() or ["?"])[-1].replace("[membrane-fem] ", "")
     else:
         res["outcome"] = "blew up"
         res["cause"] = (err.strip().splitlines() or ["?"])[-1][:200]
@@ -112,10 +117,11 @@ def main() -> None:
                      f"{'on' if r['adaptive'] else 'off'} | {r['outcome']} | "
                      f"{r['t_reached']:.4g} | {r['min_dt']:.3g} | "
                      f"{r.get('cause', '').replace('|', '/')} |")
-    counts = {k: sum(r["outcome"] == k for r in results) for k in ("finished", "stopped",
-                                                                   "blew up")}
+    counts = {k: sum(r["outcome"] == k for r in results)
+              for k in ("finished", "stopped", "refused", "blew up")}
     summary = (f"{len(results)} runs of {args.steps} nominal steps: {counts['finished']} "
-               f"finished, {counts['stopped']} stopped cleanly, {counts['blew up']} blew up.")
+               f"finished, {counts['stopped']} stopped cleanly, {counts['refused']} refused at "
+               f"set-up, {counts['blew up']} blew up.")
     text = DOC.read_text()
     if BEGIN not in text:
         text += f"\n## Stability stress sweep\n\n{BEGIN}\n{END}\n"

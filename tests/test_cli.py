@@ -91,6 +91,8 @@ BAD = [
      "too coarse for contact.cutoff"),
     (["--set", "contact.depth=9"], "contact.depth must be"),
     (["--set", "time.dt_min=0.01"], "time.dt_min"),
+    (["--set", "initial.kind=noise", "--set", "initial.amplitude=0.1"],
+     "inverted or degenerate"),
 ]
 
 
