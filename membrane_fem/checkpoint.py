@@ -26,9 +26,15 @@ class CheckpointError(RuntimeError):
     """A missing, unreadable or mismatched checkpoint."""
 
 
-def write(folder: Path, mesh, state: dict[str, Any]) -> None:
-    """Gather the shape and write ``folder/checkpoint.npz`` atomically (rank 0)."""
-    x, cells = gather_surface(mesh)
+def write(folder: Path, mesh, state: dict[str, Any],
+          surface: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+    """Write ``folder/checkpoint.npz`` atomically (rank 0).
+
+    Args:
+        surface: The shape as ``gather_surface(mesh)`` returned it, if the caller has it already;
+            gathered here otherwise.
+    """
+    x, cells = surface if surface is not None else gather_surface(mesh)
     if mesh.comm.rank != 0:
         return
     tmp = folder / (NAME + ".tmp")

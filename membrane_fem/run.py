@@ -247,16 +247,17 @@ class Simulation:
             row.update({f"S_{l}": float(S[l]) for l in range(2, self.spectrum_lmax + 1)})
         return row
 
-    def frame(self, writer: RunOutput | None, step: int, t: float, segment: int = 0) -> None:
+    def frame(self, writer: RunOutput | None, step: int, t: float, segment: int = 0):
         """Per-frame diagnostics: self-intersection count (frames.csv), surface snapshot (npz).
 
         ``frames/NNNN.npz`` holds the node coordinates ``x`` and P2 cells in input numbering
         (partition-independent), for analysis scripts that do not read ADIOS2.
         """
         n = -1
+        surface = None
         want_npz = writer is not None and self.scene["output.snapshots"]
         if self.scene["analysis.intersections"] or want_npz:
-            x, cells = gather_surface(self.mesh)
+            x, cells = surface = gather_surface(self.mesh)
             if self.comm.rank == 0 and want_npz:
                 folder = writer.folder / "frames"
                 folder.mkdir(exist_ok=True)
@@ -273,6 +274,7 @@ class Simulation:
                 self._warned = True
         if writer:
             writer.frame(step, t, n, segment)
+        return surface  # (x, cells) on rank 0 if gathered, for the checkpoint
 
     def run(self, out: Path | None = None, progress: bool = True) -> list[dict[str, float]]:
         """Run the scene; write to ``out`` if given. Returns the time-series rows."""
@@ -310,12 +312,13 @@ class Simulation:
                 if writer and step != resumed_step:
                     writer.row(row)
                 frame_step = step % self.scene["output.every"] == 0 or final
+                surface = None
                 if shapes and frame_step and step != resumed_step:
                     shapes.write(t)
                     last_frame = step
-                    self.frame(writer, step, t, segment)
+                    surface = self.frame(writer, step, t, segment)
                 if writer and frame_step and self.scene["output.checkpoints"]:
-                    checkpoint.write(out, self.mesh, {
+                    checkpoint.write(out, self.mesh, surface=surface, state={
                         "step": step, "t": t, "dt_trial": dt_trial, "area0": self.area0,
                         "solves": self.solves, "max_intersections": self.max_intersections,
                         "rows": writer.nrows, "frames": writer.nframes, "segment": segment,
@@ -332,7 +335,8 @@ class Simulation:
                 if not self.comm.allreduce(finite, op=MPI.LAND):
                     self.mesh.geometry.x[:] = x_prev
                     raise RunFailure(step + 1, t + dt, "non-finite node positions")
-                ninv = self.inversion.count()
+                # with the limiter, solve_step has already tested this very update
+                ninv = 0 if self.scene["time.adaptive"] else self.inversion.count()
                 if ninv:
                     self.mesh.geometry.x[:] = x_prev
                     raise RunFailure(step + 1, t + dt,
