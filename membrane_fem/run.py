@@ -7,6 +7,9 @@ For n = 0, 1, ..., N (t^n = n dt):
   4. record t^n: area, volume, E_b, E_p, E_c, D, the power budget, quality, mode amplitude;
      at written frames also the self-intersection count (frames.csv)
   5. X^{n+1} = X^n + dt v^n  (Lagrangian update of every geometry node); check the new mesh.
+  6. with mesh.redistribute: move the nodes tangentially along the new surface toward
+     equilateral cells (membrane_fem/redistribute.py); the shape is unchanged to interpolation
+     accuracy. Quality is monitored every step (min_quality).
 A failed solve, non-finite values or an inverted element stop the run; the last good state X^n
 is written to the shape series and ``status.json`` names the step and the cause.
 """
@@ -36,10 +39,14 @@ from membrane_fem.geometry import (InversionCheck, create_surface_mesh, gather_s
 from membrane_fem.intersect import self_intersections
 from membrane_fem.log import get_logger
 from membrane_fem.output import RunOutput
+from membrane_fem.redistribute import TangentialRedistribution
 from membrane_fem.solver import MembraneSolver, SolveError
 
 COLUMNS = ["step", "t", "dt", "area", "volume", "E_b", "E_p", "E_c", "D", "dE_b", "dE_p", "dE_c",
            "residual", "area_drift", "min_quality", "max_speed"]
+
+#: A warning is logged (once) when the minimum corner-triangle quality falls below this.
+QUALITY_WARNING = 0.3
 
 log = get_logger()
 
@@ -153,6 +160,14 @@ class Simulation:
             if scene["contact.enabled"]:
                 move = min(move, 0.25 * scene["contact.gap"])
             scene["time.max_move"] = move
+        self.redistribution = None
+        if scene["mesh.redistribute"]:
+            self.redistribution = TangentialRedistribution(
+                self.mesh, strength=scene["mesh.redistribute_strength"])
+            self.columns.append("redistribution_move")
+        self.redistribution_move = 0.0
+        self.redistribution_rejected = 0
+        self._quality_warned = False
         self.area0 = None
         self.solves = 0
 
@@ -223,6 +238,21 @@ class Simulation:
         self.mesh.geometry.x[:] = x_prev
         return ninv
 
+    def redistribute(self) -> None:
+        """Step 6: one tangential redistribution pass (kept only if no element inverts)."""
+        self.redistribution_move = 0.0
+        if self.redistribution is None:
+            return
+        tick = time.perf_counter()
+        x_prev = self.mesh.geometry.x.copy()
+        res = self.redistribution.apply()
+        if self.inversion.count():  # never in practice: smoothing toward equilateral cells
+            self.mesh.geometry.x[:] = x_prev
+            self.redistribution_rejected += 1
+        else:
+            self.redistribution_move = res.max_move
+        self.solver.timings["redistribute"] += time.perf_counter() - tick
+
     def observe(self, step: int, t: float, dt: float) -> dict[str, float]:
         s = self.solver
         row: dict[str, float] = {"step": step, "t": t, "dt": dt}
@@ -238,6 +268,13 @@ class Simulation:
         row.update({"D": r.D, "dE_b": r.dEb, "dE_p": r.dEp, "dE_c": r.dEc,
                     "residual": r.residual, "area_drift": row["area"] / self.area0 - 1.0,
                     "min_quality": min_quality(self.mesh), "max_speed": self.max_speed()})
+        if self.redistribution is not None:
+            row["redistribution_move"] = self.redistribution_move
+        if row["min_quality"] < QUALITY_WARNING and not self._quality_warned:
+            log.warning("step %d (t = %.6g): minimum element quality %.3f is below %.2g%s", step,
+                        t, row["min_quality"], QUALITY_WARNING,
+                        "" if self.redistribution else "; try mesh.redistribute = true")
+            self._quality_warned = True
         if self.track_mode:
             row["mode_amplitude"] = self.mode_amplitude()
         if self.spectrum_lmax:
@@ -342,6 +379,7 @@ class Simulation:
                     raise RunFailure(step + 1, t + dt,
                                      f"{ninv} inverted element(s) after the update; try a "
                                      "smaller time.dt or a finer mesh")
+                self.redistribute()
                 step += 1
                 # t^n = n dt exactly while the nominal step is used (no round-off drift)
                 t = step * self.dt if dt == self.dt and t == (step - 1) * self.dt else t + dt
@@ -371,6 +409,7 @@ class Simulation:
             writer.status("finished", steps=step, t_end=t, wall_seconds=wall,
                           rows=writer.nrows, solves=self.solves,
                           max_self_intersections=self.max_intersections,
+                          redistribution_rejected=self.redistribution_rejected,
                           timings=dict(self.solver.timings))
             writer.close()
         if shapes:

@@ -48,6 +48,12 @@ KEYS: dict[str, Key] = {
                          doc="target vertex count of the gmsh sphere (within 3%)"),
     "mesh.order": Key(int, 2, choices=(1, 2), doc="geometry order"),
     "mesh.file": Key(str, "", doc="gmsh .msh file of a closed surface instead of the sphere"),
+    "mesh.redistribute": Key(bool, False, doc="tangential redistribution (ALE) after every "
+                                              "step; false: Lagrangian mesh"),
+    "mesh.redistribute_strength": Key(float, 0.2, lambda w: math.isfinite(w) and 0.0 < w <= 1.0,
+                                      "a number in (0, 1]",
+                                      doc="fraction of the vertex smoothing correction applied "
+                                          "per step"),
     "initial.kind": Key(str, "sphere", choices=("sphere", "mode", "noise")),
     "initial.l": Key(int, 2, lambda n: 0 <= n <= 200, "an integer in [0, 200]"),
     "initial.m": Key(int, 0),

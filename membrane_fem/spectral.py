@@ -28,8 +28,37 @@ def real_ylm(l: int, m: int, theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
 
 
 def real_sph_harm(lmax: int, theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
-    """Matrix of all real Y_lm up to ``lmax`` at the given angles, shape (npts, (lmax+1)^2)."""
-    return np.stack([real_ylm(ll, mm, theta, phi) for ll, mm in mode_index(lmax)], axis=-1)
+    """Matrix of all real Y_lm up to ``lmax`` at the given angles, shape (npts, (lmax+1)^2).
+
+    Fully normalised associated Legendre functions by the standard three-term recurrence in l at
+    fixed m (stable to high degree), times cos(m phi) / sin(|m| phi); the same functions as
+    :func:`real_ylm` (tested against it), ~100x faster than one scipy call per mode.
+    """
+    theta = np.asarray(theta, dtype=float)
+    phi = np.asarray(phi, dtype=float)
+    x, s = np.cos(theta), np.sin(theta)
+    out = np.empty(((lmax + 1) ** 2,) + theta.shape)  # mode-major: contiguous rows
+    pmm = np.full(theta.shape, 1.0 / np.sqrt(4.0 * np.pi))  # p_00
+    for m in range(lmax + 1):
+        if m > 0:
+            pmm = np.sqrt((2.0 * m + 1.0) / (2.0 * m)) * s * pmm
+        if m == 0:
+            cos_m, sin_m = 1.0, None
+        else:
+            cos_m, sin_m = np.sqrt(2.0) * np.cos(m * phi), np.sqrt(2.0) * np.sin(m * phi)
+        p_prev, p = None, pmm
+        for l in range(m, lmax + 1):
+            if l == m + 1:
+                p_prev, p = p, np.sqrt(2.0 * m + 3.0) * x * pmm
+            elif l > m + 1:
+                a = np.sqrt((4.0 * l * l - 1.0) / (l * l - m * m))
+                b = np.sqrt(((l - 1.0) ** 2 - m * m) / (4.0 * (l - 1.0) ** 2 - 1.0))
+                p_prev, p = p, a * (x * p - b * p_prev)
+            base = l * l + l
+            out[base + m] = p * cos_m
+            if m > 0:
+                out[base - m] = p * sin_m
+    return np.moveaxis(out, 0, -1)
 
 
 def spherical_angles(points: np.ndarray, center: np.ndarray) -> tuple[np.ndarray, ...]:

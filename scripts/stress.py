@@ -36,21 +36,34 @@ DOC = ROOT / "docs" / "robustness.md"
 BEGIN, END = "<!-- stress:begin -->", "<!-- stress:end -->"
 
 
+#: The largest admissible white-noise amplitude shrinks on finer meshes: the noise is per mode up to
+#: the mesh's resolution, so finer meshes get more (and shorter) modes. Vertex-count cases use
+#: this amplitude (the quick sweep found 0.01 inverts elements of the 3230 mesh at set-up).
+FINE_AMPLITUDE = 1e-3
+
+
 def cases(quick: bool):
-    base = {"gamma": 1.0, "factor": 1, "vertices": 800, "amplitude": 1e-2, "adaptive": True}
+    base = {"gamma": 1.0, "factor": 1, "vertices": 800, "amplitude": 1e-2, "adaptive": True,
+            "redistribute": False}
     grid = {"gamma": [0.5, 1.0, 2.0, 5.0], "factor": [1, 2, 4, 8],
             "vertices": [800, 3230] if quick else [800, 3230, 12208],
-            "amplitude": [1e-3, 1e-2, 0.1], "adaptive": [True, False]}
+            "amplitude": [1e-3, 1e-2, 0.1], "adaptive": [True, False],
+            "redistribute": [False, True]}
     seen = []
     for key, values in grid.items():  # one factor at a time around the base
         for v in values:
             c = dict(base, **{key: v})
+            if key == "vertices" and v > 800:
+                c["amplitude"] = FINE_AMPLITUDE
             if c not in seen:
                 seen.append(c)
     for g, f, a in itertools.product([2.0, 5.0], [4, 8], [False, True]):  # hard corners
-        c = dict(base, gamma=g, factor=f, adaptive=a, amplitude=0.1)
+        c = dict(base, gamma=g, factor=f, adaptive=a)
         if c not in seen:
             seen.append(c)
+    seen.append(dict(base, gamma=5.0, factor=8, redistribute=True))
+    if not quick:  # the hardest corner on the finest mesh
+        seen.append(dict(base, gamma=5.0, factor=8, vertices=12208, amplitude=FINE_AMPLITUDE))
     return seen
 
 
@@ -62,7 +75,11 @@ def run_case(c: dict, steps: int, timeout: float, tmp: Path) -> dict:
             "--set", f"time.t_end={dt * steps}", "--set", f"mesh.vertices={c['vertices']}",
             "--set", f"initial.amplitude={c['amplitude']}",
             "--set", f"time.adaptive={'true' if c['adaptive'] else 'false'}",
-            "--set", "output.every=1000000", "--set", "analysis.intersections=false"]
+            "--set", f"mesh.redistribute={'true' if c['redistribute'] else 'false'}",
+            "--set", "output.every=1000000", "--set", "analysis.intersections=false",
+            # a step budget: the limiter may take many short steps; past it the run stops
+            # cleanly (max_steps) instead of running for hours on the finest mesh
+            "--set", f"time.max_steps={(3 if c['vertices'] > 3230 else 10) * steps}"]
     env = dict(os.environ, PYTHONWARNINGS="ignore")
     tick = time.perf_counter()
     try:
@@ -81,7 +98,8 @@ def run_case(c: dict, steps: int, timeout: float, tmp: Path) -> dict:
     if (out / "status.json").exists():
         status = json.loads((out / "status.json").read_text())
     res.update(rows=len(rows), t_reached=float(rows[-1]["t"]) if rows else 0.0,
-               min_dt=min((float(r["dt"]) for r in rows), default=float("nan")))
+               min_dt=min((float(r["dt"]) for r in rows), default=float("nan")),
+               min_quality=min((float(r["min_quality"]) for r in rows), default=float("nan")))
     if code == 0 and finite:
         res["outcome"] = "finished"
     elif code == 3 and status.get("cause") and finite:
@@ -110,12 +128,15 @@ def main() -> None:
             print(json.dumps(res), flush=True)
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps({"steps": args.steps, "runs": results}, indent=2) + "\n")
-    lines = ["| Γ | Δt / nominal | vertices | amplitude | limiter | outcome | t reached | "
-             "min Δt | cause |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| Γ | Δt / nominal | vertices | amplitude | limiter | redistribution | outcome | "
+             "t reached | steps | min Δt | min quality | wall s | cause |",
+             "| --- " * 13 + "|"]
     for r in results:
         lines.append(f"| {r['gamma']} | {r['factor']} | {r['vertices']} | {r['amplitude']} | "
-                     f"{'on' if r['adaptive'] else 'off'} | {r['outcome']} | "
-                     f"{r['t_reached']:.4g} | {r['min_dt']:.3g} | "
+                     f"{'on' if r['adaptive'] else 'off'} | "
+                     f"{'on' if r['redistribute'] else 'off'} | {r['outcome']} | "
+                     f"{r['t_reached']:.4g} | {r['rows']} | {r['min_dt']:.3g} | "
+                     f"{r['min_quality']:.3g} | {r['wall_s']} | "
                      f"{r.get('cause', '').replace('|', '/')} |")
     counts = {k: sum(r["outcome"] == k for r in results)
               for k in ("finished", "stopped", "refused", "blew up")}

@@ -15,7 +15,8 @@ from test_cli import _rows
 
 ARGS = ["run", "growth", "--set", "mesh.vertices=412", "--set", "time.dt=0.001",
         "--set", "time.t_end=0.008", "--set", "analysis.spectrum_lmax=4",
-        "--set", "contact.enabled=true", "--set", "contact.cutoff=0", "--no-progress"]
+        "--set", "contact.enabled=true", "--set", "contact.cutoff=0",
+        "--set", "mesh.redistribute=true", "--no-progress"]
 
 
 def _mpiexec() -> str | None:

@@ -1,0 +1,200 @@
+"""Tangential mesh redistribution (ALE) for the P2 surface mesh.
+
+In this model the state is the shape alone (the tension is a Lagrange multiplier and the
+curvature is recomputed from X every step), so the mesh may move with the fluid velocity plus any
+tangential velocity without changing the physics. The Lagrangian update X + dt v shears the mesh
+with the surface flow; after it, :class:`TangentialRedistribution` moves every geometry node a
+little within its tangent plane (docs/formulation.md, "Tangential redistribution"):
+
+* a vertex node i moves by  d_i = omega P_i (xbar_i - x_i),  where xbar_i is the mean over the
+  cells around i of the apex that would make that cell's corner triangle equilateral on its
+  edge opposite i (angle-based smoothing: it drives the shape quality, not the size, since the
+  incompressible flow already preserves element areas), and P_i = I - n_i n_i^T projects onto
+  the tangent plane at the node (n_i: mean of the unit P2 Jacobian normals of the cells at i);
+* an edge node m moves by  d_m = P_m (c_m - x_m),  where c_m is the midpoint of the chord
+  between its (moved) end vertices: the P2 node goes back to the middle of its edge, which
+  removes the parametric distortion the flow leaves inside curved cells.
+
+Each displacement is tangential, so the shape changes only at second order: by
+|d|^2 kappa_n / 2 normal to the surface per step. ``omega`` is a fraction per step; the step
+limiter bounds the shear per step, so a fixed fraction keeps up with the flow at any speed.
+All sums over cells are made on owned cells and completed over ranks with the geometry index
+map, so every rank moves its owned and ghost nodes identically.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from mpi4py import MPI
+
+from membrane_fem import _backend  # noqa: F401
+
+import basix
+from dolfinx import la
+
+from membrane_fem.geometry import geometry_dofmap, geometry_order, owned_cells
+
+#: Reference coordinates of the six P2 nodes (basix order: corners, then edges 12, 02, 01).
+_P2_NODES = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [0.0, 0.5], [0.5, 0.0]])
+#: End corners of the edge node in local columns 3, 4, 5.
+_EDGE_ENDS = np.array([[1, 2], [0, 2], [0, 1]])
+
+
+@dataclasses.dataclass(frozen=True)
+class RedistributionResult:
+    """What one redistribution pass did (global values, units R)."""
+
+    max_move: float  # largest node displacement
+    mean_move: float  # mean over all nodes
+
+
+class TangentialRedistribution:
+    """Tangential smoothing of a P2 surface mesh, applied after each Lagrangian update.
+
+    Args:
+        mesh: The moving P2 surface mesh (its geometry is changed in place).
+        strength: Fraction ``omega`` in (0, 1] of the vertex correction applied per pass.
+    """
+
+    def __init__(self, mesh, strength: float = 0.2) -> None:
+        if geometry_order(mesh) != 2:
+            raise ValueError("tangential redistribution needs a P2 geometry (mesh.order = 2)")
+        if not 0.0 < strength <= 1.0:
+            raise ValueError(f"mesh.redistribute_strength must be in (0, 1], got {strength}")
+        self.mesh = mesh
+        self.comm: MPI.Comm = mesh.comm
+        self.omega = float(strength)
+        self.dofmap = np.asarray(geometry_dofmap(mesh))[: owned_cells(mesh)]
+        element = basix.create_element(basix.ElementFamily.P, basix.CellType.triangle, 2,
+                                       basix.LagrangeVariant.equispaced)
+        self.dphi = element.tabulate(1, _P2_NODES)[1:, :, :, 0]  # (2, node, dof)
+        self.imap = mesh.geometry.index_map()
+        self.nn = self.imap.size_local + self.imap.num_ghosts
+        self._vec = la.vector(self.imap, 4)
+        corners = np.unique(self.dofmap[:, :3])
+        self.is_vertex = np.zeros(self.nn, dtype=bool)
+        self.is_vertex[corners] = True
+        # ghost vertices of this rank may belong to cells it does not hold: complete the flag
+        flag = la.vector(self.imap, 1)
+        flag.array[:] = self.is_vertex
+        flag.scatter_reverse(la.InsertMode.add)
+        flag.scatter_forward()
+        self.is_vertex = flag.array > 0
+
+    def _sum_over_ranks(self, values: np.ndarray, counts: np.ndarray) -> np.ndarray:
+        """Complete per-node sums (n, 3) and counts (n,) over ranks; returns the mean (n, 3)."""
+        vec = self._vec
+        vec.array[:] = np.concatenate([values, counts[:, None]], axis=1).ravel()
+        vec.scatter_reverse(la.InsertMode.add)
+        vec.scatter_forward()
+        a = vec.array.reshape(-1, 4)
+        return a[:, :3] / np.maximum(a[:, 3:], 1e-300)
+
+    def _accumulate(self, nodes: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """Mean over cells of per-(cell, local node) values, per geometry node (all ranks)."""
+        flat = nodes.ravel()
+        sums = np.stack([np.bincount(flat, values[..., k].ravel(), minlength=self.nn)
+                         for k in range(3)], axis=1)
+        counts = np.bincount(flat, minlength=self.nn).astype(float)
+        return self._sum_over_ranks(sums, counts)
+
+    def normals(self) -> np.ndarray:
+        """Unit normal at every geometry node: mean of the cells' unit P2 Jacobian normals."""
+        xc = self.mesh.geometry.x[self.dofmap]  # (m, 6, 3)
+        j1 = np.einsum("pd,mdk->mpk", self.dphi[0], xc)
+        j2 = np.einsum("pd,mdk->mpk", self.dphi[1], xc)
+        nrm = np.cross(j1, j2)
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=2, keepdims=True), 1e-300)
+        n = self._accumulate(self.dofmap, nrm)
+        return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+    def vertex_targets(self) -> np.ndarray:
+        """Mean equilateral apex over the cells around each vertex node (rows of non-vertices
+        are meaningless)."""
+        xc = self.mesh.geometry.x[self.dofmap[:, :3]]  # (m, 3, 3)
+        nf = np.cross(xc[:, 1] - xc[:, 0], xc[:, 2] - xc[:, 0])
+        nf /= np.maximum(np.linalg.norm(nf, axis=1, keepdims=True), 1e-300)
+        apex = np.empty_like(xc)
+        for c in range(3):
+            a, b = xc[:, (c + 1) % 3], xc[:, (c + 2) % 3]
+            e = b - a
+            # in the cell's plane, perpendicular to the opposite edge, toward corner c
+            apex[:, c] = 0.5 * (a + b) + (np.sqrt(3.0) / 2.0) * np.cross(nf, e)
+        return self._accumulate(self.dofmap[:, :3], apex)
+
+    def _on_old_surface(self, disp: np.ndarray) -> np.ndarray:
+        """New node positions: each node moved by the tangential ``disp`` *along the current
+        P2 surface* (not its tangent plane), so the pass changes the shape only by
+        re-interpolation.
+
+        For every owned cell and local node k, the reference offset (a, b) with
+        J_k (a, b) = disp_k is solved in least squares (J_k: the 3x2 P2 Jacobian at node k);
+        where the offset stays inside the cell, the cell's P2 map is evaluated there. The mean
+        over the cells that contain the offset point is taken (normally one; two on an edge).
+        A node whose offset leaves every cell of its star keeps the tangent-plane position.
+        """
+        x = self.mesh.geometry.x
+        xc = x[self.dofmap]  # (m, 6, 3)
+        d = disp[self.dofmap]  # (m, 6, 3)
+        j1 = np.einsum("pd,mdk->mpk", self.dphi[0], xc)  # d/dr at each local node
+        j2 = np.einsum("pd,mdk->mpk", self.dphi[1], xc)  # d/ds
+        g11 = np.sum(j1 * j1, axis=2)
+        g12 = np.sum(j1 * j2, axis=2)
+        g22 = np.sum(j2 * j2, axis=2)
+        r1, r2 = np.sum(j1 * d, axis=2), np.sum(j2 * d, axis=2)
+        det = np.maximum(g11 * g22 - g12 * g12, 1e-300)
+        da, db = (g22 * r1 - g12 * r2) / det, (g11 * r2 - g12 * r1) / det
+        r = _P2_NODES[None, :, 0] + da
+        s = _P2_NODES[None, :, 1] + db
+        tol = 1e-10
+        inside = (r >= -tol) & (s >= -tol) & (r + s <= 1.0 + tol)
+        y = np.einsum("mpd,mdk->mpk", _p2_basis(r, s), xc)  # (m, 6, 3)
+        sums = np.stack([np.bincount(self.dofmap.ravel(), (y[..., k] * inside).ravel(),
+                                     minlength=self.nn) for k in range(3)], axis=1)
+        counts = np.bincount(self.dofmap.ravel(), inside.ravel().astype(float),
+                             minlength=self.nn)
+        vec = self._vec
+        vec.array[:] = np.concatenate([sums, counts[:, None]], axis=1).ravel()
+        vec.scatter_reverse(la.InsertMode.add)
+        vec.scatter_forward()
+        a = vec.array.reshape(-1, 4)
+        found = a[:, 3] > 0
+        out = x + disp  # fallback: the tangent plane
+        out[found] = a[found, :3] / a[found, 3:]
+        moved = np.any(disp != 0.0, axis=1)
+        out[~moved] = x[~moved]
+        return out
+
+    def apply(self) -> RedistributionResult:
+        """One redistribution pass on the current geometry (in place)."""
+        x = self.mesh.geometry.x
+        n = self.normals()
+        d = self.vertex_targets() - x
+        d -= np.sum(d * n, axis=1, keepdims=True) * n
+        d[~self.is_vertex] = 0.0
+        d *= self.omega
+        # edge nodes: to the middle of the chord of their moved end vertices
+        xv = x + d
+        mids = 0.5 * (xv[self.dofmap[:, _EDGE_ENDS[:, 0]]] + xv[self.dofmap[:, _EDGE_ENDS[:, 1]]])
+        c = self._accumulate(self.dofmap[:, 3:], mids)
+        e = c - x
+        e -= np.sum(e * n, axis=1, keepdims=True) * n
+        e[self.is_vertex] = 0.0
+        x_new = self._on_old_surface(d + e)
+        move = np.linalg.norm(x_new - x, axis=1)[: self.imap.size_local]
+        x[:] = x_new
+        comm = self.comm
+        total = comm.allreduce(float(move.sum()), op=MPI.SUM)
+        count = comm.allreduce(len(move), op=MPI.SUM)
+        return RedistributionResult(
+            max_move=comm.allreduce(float(move.max(initial=0.0)), op=MPI.MAX),
+            mean_move=total / max(count, 1))
+
+
+def _p2_basis(r: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """The six P2 basis functions (basix order) at reference points; shape r.shape + (6,)."""
+    l0, l1, l2 = 1.0 - r - s, r, s
+    return np.stack([l0 * (2 * l0 - 1), l1 * (2 * l1 - 1), l2 * (2 * l2 - 1),
+                     4 * l1 * l2, 4 * l0 * l2, 4 * l0 * l1], axis=-1)

@@ -1,0 +1,40 @@
+"""Real spherical harmonics and the least-squares shape fit (membrane_fem/spectral.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from membrane_fem.spectral import (fit_coefficients, mode_index, real_sph_harm, real_ylm,
+                                   spherical_angles)
+
+
+def test_recurrence_matches_scipy_to_degree_40():
+    rng = np.random.default_rng(0)
+    th, ph = rng.uniform(0, np.pi, 300), rng.uniform(-np.pi, np.pi, 300)
+    fast = real_sph_harm(40, th, ph)
+    ref = np.stack([real_ylm(l, m, th, ph) for l, m in mode_index(40)], axis=-1)
+    assert np.abs(fast - ref).max() < 1e-12
+
+
+def test_orthonormal_on_a_quadrature_grid():
+    """Gauss-Legendre x uniform grid exact to degree 2*lmax: the Gram matrix is the identity."""
+    lmax = 12
+    xg, wg = np.polynomial.legendre.leggauss(lmax + 2)
+    ph = np.linspace(0, 2 * np.pi, 2 * lmax + 3, endpoint=False)
+    T, P = np.meshgrid(np.arccos(xg), ph, indexing="ij")
+    W = np.outer(wg, np.full(len(ph), 2 * np.pi / len(ph))).ravel()
+    Y = real_sph_harm(lmax, T.ravel(), P.ravel())
+    G = (Y * W[:, None]).T @ Y
+    assert np.abs(G - np.eye(len(G))).max() < 1e-12
+
+
+def test_fit_recovers_exact_coefficients():
+    rng = np.random.default_rng(1)
+    v = rng.standard_normal((2000, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    c = np.zeros((8 + 1) ** 2)
+    c[0] = np.sqrt(4 * np.pi)
+    c[4:] = 1e-3 * rng.standard_normal(len(c) - 4)
+    _, th, ph = spherical_angles(v, np.zeros(3))
+    pts = v * (real_sph_harm(8, th, ph) @ c)[:, None]
+    assert np.abs(fit_coefficients(pts, np.zeros(3), 8) - c).max() < 1e-12
