@@ -43,10 +43,13 @@ from membrane_fem.redistribute import TangentialRedistribution
 from membrane_fem.solver import MembraneSolver, SolveError
 
 COLUMNS = ["step", "t", "dt", "area", "volume", "E_b", "E_p", "E_c", "D", "dE_b", "dE_p", "dE_c",
-           "residual", "area_drift", "min_quality", "max_speed"]
+           "area_power", "residual", "area_drift", "min_quality", "max_speed"]
 
 #: A warning is logged (once) when the minimum corner-triangle quality falls below this.
 QUALITY_WARNING = 0.3
+#: The area-drift feedback acts only on a relative drift above this: below it the correction
+#: would mostly feed round-off (partition-dependent at 1e-15 / dt) back into the velocity.
+AREA_FEEDBACK_DEADBAND = 1e-6
 
 log = get_logger()
 
@@ -205,8 +208,16 @@ class Simulation:
         """
         load = self.contact_load()
         max_move, dt_min = self.scene["time.max_move"], self.scene["time.dt_min"]
+        area = self.solver.scalar(self.solver.area_form)
+        if self.area0 is None:
+            self.area0 = area
+        beta = self.scene["incompressibility.area_feedback"]
+        if abs(area / self.area0 - 1.0) <= AREA_FEEDBACK_DEADBAND:
+            beta = 0.0
         for _ in range(20):
             self.solver.set_dt(dt)
+            # area-drift feedback: div_G v = s returns the total area to A_0 over this step
+            self.solver.area_source.value = beta * (self.area0 - area) / (area * dt)
             self.solves += 1
             try:
                 self.solver.solve(load=load)
@@ -266,6 +277,7 @@ class Simulation:
                         "contact_pressure": self.contact_result.max_pressure})
         row.setdefault("E_c", 0.0)
         row.update({"D": r.D, "dE_b": r.dEb, "dE_p": r.dEp, "dE_c": r.dEc,
+                    "area_power": r.area_power,
                     "residual": r.residual, "area_drift": row["area"] / self.area0 - 1.0,
                     "min_quality": min_quality(self.mesh), "max_speed": self.max_speed()})
         if self.redistribution is not None:

@@ -64,6 +64,10 @@ KEYS: dict[str, Key] = {
     "bending.curvature_degree": Key(int, 2, choices=(1, 2),
                                     doc="degree of the curvature auxiliary (2: default, see docs)"),
     "bending.implicit": Key(bool, True, doc="linearly implicit stiff bending part"),
+    "incompressibility.area_feedback": Key(
+        float, 1.0, lambda b: math.isfinite(b) and 0.0 <= b <= 1.0, "a number in [0, 1]",
+        doc="fraction of the total-area drift removed per step by a uniform div_G v source "
+            "(0: the exact constraint div_G v = 0 only)"),
     "time.dt": Key(float, None, _finite_pos, "a finite number > 0",
                    doc="time step; default 0.0012 / Gamma^2 (0.0012 when Gamma = 0)"),
     "time.t_end": Key(float, REQUIRED, _finite_pos, "a finite number > 0"),

@@ -5,7 +5,7 @@ the new curvature vector kappa^{n+1} (P2 or P1 vectors). The discrete system (do
 
     D(v, w) - (lambda, div_G w) - th c (grad k, grad w)  = -dE_b^n[w] - th c (grad kappa^n, grad w)
                                                             - dE_p[w] + F_load(w) + Z mu
-    -(q, div_G v)                                          = 0
+    -(q, div_G v)                                          = -(q, s)   (area-drift feedback)
     -c (grad v, grad eta) - c/dt (k, eta)                  = c/dt (grad X^n, grad eta)
     Z^T v                                                  = 0      (six rigid modes)
 
@@ -85,10 +85,11 @@ class StepRates:
     dEb: float
     dEp: float
     dEc: float
+    area_power: float = 0.0  # s int lambda: the tension's work on the area-drift feedback
 
     @property
     def residual(self) -> float:
-        return self.D + self.dEb + self.dEp + self.dEc
+        return self.D + self.dEb + self.dEp + self.dEc - self.area_power
 
 
 class MembraneSolver:
@@ -145,9 +146,10 @@ class MembraneSolver:
         a = [[fd.dissipation(v, w, n, self.mu, dx), -fi.incompressibility(lam, w, dx), a_vk],
              [-fi.incompressibility(q, v, dx), None, None],
              [a_kv, None, a_kk]]
-        zero_q = fem.Constant(mesh, PETSc.ScalarType(0.0)) * q * dx
+        #: uniform divergence source s of the area-drift feedback (0: the exact constraint)
+        self.area_source = fem.Constant(mesh, PETSc.ScalarType(0.0))
         L0 = -fpr.pressure_force(mesh, self.p, w, dx)
-        L = [L0 if L_v is None else L_v + L0, zero_q, L_k]
+        L = [L0 if L_v is None else L_v + L0, -fi.area_source(q, self.area_source, dx), L_k]
         # A shape derivative must be the outermost operator of its form: assembled on its own.
         self.fb_form = fem.form(fb.bending_force(mesh, self.kappa, self.kappa_b, w, dx))
         self.a = fem.form(a)
@@ -163,6 +165,7 @@ class MembraneSolver:
         self.dEp_form = fem.form(fpr.pressure_force(mesh, self.p, vv, dx))
         self.Eb_form = fem.form(fb.bending_energy(self.kappa, self.kappa_b, dx))
         self.area_form = fem.form(fg.area(dx))
+        self.tension_form = fem.form(self.lam * dx)
         self.vol_form = fem.form(fg.volume(mesh, dx))
         self.div_form = fem.form(ufl.div(vv) ** 2 * dx)
 
@@ -326,8 +329,10 @@ class MembraneSolver:
             own = self.V.dofmap.index_map.size_local
             local = float(np.dot(self.load.x.array[: 3 * own], self.v.x.array[: 3 * own]))
             dEc = -self.comm.allreduce(local, op=MPI.SUM)
+        s = float(self.area_source.value)
+        area_power = s * self.scalar(self.tension_form) if s else 0.0
         return StepRates(D=self.scalar(self.D_form), dEb=self.scalar(self.dEb_form),
-                         dEp=self.scalar(self.dEp_form), dEc=dEc)
+                         dEp=self.scalar(self.dEp_form), dEc=dEc, area_power=area_power)
 
     def energies(self) -> dict[str, float]:
         area = self.scalar(self.area_form)

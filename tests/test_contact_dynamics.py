@@ -37,6 +37,8 @@ def test_collapse_with_and_without_contact(tmp_path):
     assert snap["x"].shape[1] == 3 and snap["cells"].shape[1] == 6
     # the contact force's power is in the budget: dE_c = -<f_c, v> is nonzero once in contact
     assert any(abs(row["dE_c"]) > 0 for row in flagged)
+    # the area-drift feedback holds the total area (3.7% drift without it, measured)
+    assert max(abs(row["area_drift"]) for row in rows) < 3e-3
 
     r = _cli("run", "collapse", "--out", str(off), *SMALL, "--set", "contact.enabled=false")
     assert r.returncode == 0, r.stderr
