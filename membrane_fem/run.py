@@ -125,7 +125,9 @@ class Simulation:
             self.mesh, gamma=scene["gamma"], dt=self.dt,
             curvature_degree=scene["bending.curvature_degree"],
             implicit=scene["bending.implicit"],
-            quadrature_degree=scene["solver.quadrature_degree"])
+            quadrature_degree=scene["solver.quadrature_degree"],
+            lagged=scene["solver.lagged_lu"],
+            refactor_iterations=scene["solver.refactor_iterations"])
         self.inversion = InversionCheck(self.mesh)
         ninv = self.inversion.count()
         if ninv:
@@ -422,7 +424,8 @@ class Simulation:
                           rows=writer.nrows, solves=self.solves,
                           max_self_intersections=self.max_intersections,
                           redistribution_rejected=self.redistribution_rejected,
-                          timings=dict(self.solver.timings))
+                          timings=dict(self.solver.timings),
+                          linear_solver=dict(self.solver.stats))
             writer.close()
         if shapes:
             shapes.close()

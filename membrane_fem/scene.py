@@ -110,6 +110,11 @@ KEYS: dict[str, Key] = {
     "analysis.spectrum_lmax": Key(int, 0, lambda n: 0 <= n <= 60, "in [0, 60] (0: off)",
                                   doc="write the power spectrum S_l, l <= this, every step"),
     "solver.quadrature_degree": Key(int, 0, lambda n: 0 <= n <= 20, "in [0, 20] (0: automatic)"),
+    "solver.lagged_lu": Key(bool, False, doc="reuse an earlier step's LU factorisation as the "
+                                             "preconditioner of GMRES (refactor on demand)"),
+    "solver.refactor_iterations": Key(int, 8, lambda n: 1 <= n <= 50, "an integer in [1, 50]",
+                                      doc="with solver.lagged_lu: refactorise after a solve "
+                                          "that took more GMRES iterations than this"),
 }
 
 

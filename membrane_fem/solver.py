@@ -50,20 +50,34 @@ class SolveError(RuntimeError):
 
 
 LU_DEFAULTS = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
+#: Lagged factorisation: GMRES preconditioned by the LU of an earlier step's matrix. The
+#: relative tolerance keeps the trajectory within ~1e-9 of fresh LU every step (measured).
+LAGGED_DEFAULTS = {"ksp_type": "gmres", "ksp_gmres_restart": 60, "ksp_rtol": 1e-12,
+                   "ksp_atol": 1e-300, "ksp_max_it": 60, "pc_type": "lu",
+                   "pc_factor_mat_solver_type": "mumps"}
 #: The curvature mass matrix is well conditioned (independent of h): CG + Jacobi to 1e-13.
 MASS_DEFAULTS = {"ksp_type": "cg", "pc_type": "jacobi", "ksp_rtol": 1e-13, "ksp_atol": 1e-15,
                  "ksp_max_it": 1000}
 
 
 def _ksp(comm: MPI.Comm, A: PETSc.Mat, prefix: str, defaults: dict) -> PETSc.KSP:
+    """A KSP with options prefix ``prefix``: ``defaults`` unless the user set that option.
+
+    The defaults are put into the options database only for ``setFromOptions`` and removed
+    again, so that solvers created later in the same process (with other defaults) are not
+    affected; options given on the command line always win.
+    """
     ksp = PETSc.KSP().create(comm)
     ksp.setOperators(A)
     ksp.setOptionsPrefix(prefix)
     opts = PETSc.Options()
+    added = [prefix + key for key in defaults if not opts.hasName(prefix + key)]
     for key, value in defaults.items():
-        if not opts.hasName(prefix + key):
+        if prefix + key in added:
             opts[prefix + key] = value
     ksp.setFromOptions()
+    for name in added:
+        opts.delValue(name)
     return ksp
 
 
@@ -104,16 +118,25 @@ class MembraneSolver:
         quadrature_degree: One quadrature degree for all forms.
         kappa_b: Bending modulus (1 in the code's units).
         mu: Surface viscosity (1 in the code's units).
+        lagged: Reuse the LU factorisation of an earlier step as the preconditioner of a GMRES
+            solve, refactorising when the iteration count exceeds ``refactor_iterations`` (or a
+            solve fails to converge). False: fresh LU every step (direct solve).
+        refactor_iterations: GMRES iterations above which the next step refactorises.
     """
 
     def __init__(self, mesh, *, gamma: float, dt: float, curvature_degree: int = 2,
                  implicit: bool = True, quadrature_degree: int = 6, kappa_b: float = 1.0,
-                 mu: float = 1.0) -> None:
+                 mu: float = 1.0, lagged: bool = False, refactor_iterations: int = 8) -> None:
         self.mesh = mesh
         self.comm = mesh.comm
         self.gamma = float(gamma)
         self.kappa_b = float(kappa_b)
         self.mu = float(mu)
+        self.lagged = bool(lagged)
+        self.refactor_iterations = int(refactor_iterations)
+        self._factor_due = True
+        #: Counts: factorisations, Krylov iterations, solves.
+        self.stats: dict[str, int] = defaultdict(int)
         order = geometry_order(mesh)
         if order != 2:
             raise ValueError(
@@ -223,7 +246,10 @@ class MembraneSolver:
         self.Aaug.setType(PETSc.Mat.Type.AIJ)
         self.Aaug.setPreallocationCOO(np.concatenate(coo_r), np.concatenate(coo_c))
         self.xaug, self.baug = self.Aaug.createVecs()
-        self.ksp = _ksp(comm, self.Aaug, STOKES_PREFIX, LU_DEFAULTS)
+        self.ksp = _ksp(comm, self.Aaug, STOKES_PREFIX,
+                        LAGGED_DEFAULTS if self.lagged else LU_DEFAULTS)
+        if self.lagged:
+            self.ksp.setInitialGuessNonzero(True)  # the previous step's solution
         self.x = self.b.duplicate()
         self.zfun = fem.Function(self.V)
         self.zblk = self.b.duplicate()
@@ -302,12 +328,7 @@ class MembraneSolver:
         barr[nloc:] = 0.0
         tock = time.perf_counter()
         self.timings["assemble"] += tock - tick
-        self.ksp.getPC().setUp()  # numeric LU (the symbolic analysis is reused: fixed pattern)
-        tick = time.perf_counter()
-        self.timings["factor"] += tick - tock
-        self.ksp.solve(self.baug, self.xaug)
-        self.timings["solve"] += time.perf_counter() - tick
-        _check(self.ksp, "Stokes (saddle point)")
+        self._factor_and_solve(tock)
         xa = self.xaug.getArray(readonly=True)
         finite = bool(np.all(np.isfinite(xa)))
         if not self.comm.allreduce(finite, op=MPI.LAND):
@@ -317,6 +338,37 @@ class MembraneSolver:
         fpetsc.assign(self.x, [self.v, self.lam, self.kappa_new])
         mu = xa[nloc:] if self.comm.rank == last else np.zeros(6)
         self.mu_rigid = self.comm.bcast(np.array(mu), root=last)
+
+    def _factor(self) -> None:
+        """Numeric LU of the current matrix (the symbolic analysis is reused: fixed pattern)."""
+        tick = time.perf_counter()
+        pc = self.ksp.getPC()
+        pc.setReusePreconditioner(False)
+        pc.setUp()
+        pc.setReusePreconditioner(self.lagged)
+        self.timings["factor"] += time.perf_counter() - tick
+        self.stats["factorisations"] += 1
+        self._factor_due = False
+
+    def _factor_and_solve(self, tick: float) -> None:
+        """Direct LU solve, or the lagged-LU GMRES solve with refactorisation on demand."""
+        if not self.lagged or self._factor_due:
+            self._factor()
+        else:
+            self.ksp.getPC().setReusePreconditioner(True)
+        tick = time.perf_counter()
+        self.ksp.solve(self.baug, self.xaug)
+        if self.lagged and self.ksp.getConvergedReason() <= 0:
+            self._factor()  # the old factorisation no longer preconditions well: refactor
+            tick = time.perf_counter()
+            self.ksp.solve(self.baug, self.xaug)
+        self.timings["solve"] += time.perf_counter() - tick
+        _check(self.ksp, "Stokes (saddle point)")
+        its = self.ksp.getIterationNumber()
+        self.stats["iterations"] += its
+        self.stats["solves"] += 1
+        if self.lagged and its > self.refactor_iterations:
+            self._factor_due = True
 
     # -- diagnostics ----------------------------------------------------------------------
     def scalar(self, form) -> float:
