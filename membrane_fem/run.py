@@ -172,6 +172,8 @@ class Simulation:
             self.columns.append("redistribution_move")
         self.redistribution_move = 0.0
         self.redistribution_rejected = 0
+        self.step_error = 0.0  # |X_{1/2,1/2} - X_euler|_max of the last extrapolated step
+        self.extrapolation_rejected = 0
         self._quality_warned = False
         self.area0 = None
         self.solves = 0
@@ -210,21 +212,8 @@ class Simulation:
         """
         load = self.contact_load()
         max_move, dt_min = self.scene["time.max_move"], self.scene["time.dt_min"]
-        area = self.solver.scalar(self.solver.area_form)
-        if self.area0 is None:
-            self.area0 = area
-        beta = self.scene["incompressibility.area_feedback"]
-        if abs(area / self.area0 - 1.0) <= AREA_FEEDBACK_DEADBAND:
-            beta = 0.0
         for _ in range(20):
-            self.solver.set_dt(dt)
-            # area-drift feedback: div_G v = s returns the total area to A_0 over this step
-            self.solver.area_source.value = beta * (self.area0 - area) / (area * dt)
-            self.solves += 1
-            try:
-                self.solver.solve(load=load)
-            except SolveError as e:
-                raise RunFailure(step, t, str(e)) from e
+            self._solve(step, t, dt, load)
             if not self.scene["time.adaptive"]:
                 return dt
             move = dt * self.max_speed()
@@ -242,6 +231,51 @@ class Simulation:
                                           f"= {dt_min:.3g} ({why}); the shape is moving too "
                                           "fast for the mesh")
         raise RunFailure(step, t, "the step limiter did not settle in 20 solves")
+
+    def _solve(self, step: int, t: float, dt: float, load: np.ndarray | None) -> None:
+        """One Onsager solve on the current geometry with step ``dt`` (it enters the implicit
+        bending term and the area-drift feedback)."""
+        area = self.solver.scalar(self.solver.area_form)
+        if self.area0 is None:
+            self.area0 = area
+        beta = self.scene["incompressibility.area_feedback"]
+        if abs(area / self.area0 - 1.0) <= AREA_FEEDBACK_DEADBAND:
+            beta = 0.0
+        self.solver.set_dt(dt)
+        # area-drift feedback: div_G v = s returns the total area to A_0 over this step
+        self.solver.area_source.value = beta * (self.area0 - area) / (area * dt)
+        self.solves += 1
+        try:
+            self.solver.solve(load=load)
+        except SolveError as e:
+            raise RunFailure(step, t, str(e)) from e
+
+    def advance(self, step: int, t: float, dt: float) -> None:
+        """Step 5: X^{n+1} from X^n and the step's solve (``solver.v`` at X^n with ``dt``).
+
+        ``time.scheme = "euler"``: X^{n+1} = X^n + dt v^n. ``"extrapolated"``: two half steps
+        (each with its own contact load and solve) and Richardson extrapolation,
+        X^{n+1} = 2 X_{1/2,1/2} - X_{euler}, second order in dt; if the extrapolated shape
+        would invert an element, the two-half-step shape is kept instead.
+        """
+        if self.scene["time.scheme"] == "euler":
+            self.solver.move(dt)
+            return
+        x = self.mesh.geometry.x
+        x0 = x.copy()
+        self.solver.move(dt)
+        x_euler = x.copy()
+        x[:] = x0
+        for _ in range(2):
+            self._solve(step, t, 0.5 * dt, self.contact_load())
+            self.solver.move(0.5 * dt)
+        x_half = x.copy()
+        x[:] = 2.0 * x_half - x_euler
+        diff = np.abs(x_half - x_euler).max(initial=0.0)
+        self.step_error = self.comm.allreduce(float(diff), op=MPI.MAX)
+        if self.inversion.count():
+            x[:] = x_half
+            self.extrapolation_rejected += 1
 
     def _trial_inversions(self, dt: float) -> int:
         """Inverted elements after a trial update X + dt v (the positions are restored)."""
@@ -381,13 +415,15 @@ class Simulation:
                     raise RunFailure(step, t, f"time.max_steps = {self.scene['time.max_steps']} "
                                               "reached before time.t_end")
                 x_prev = self.mesh.geometry.x.copy()
-                self.solver.move(dt)
+                self.advance(step, t, dt)
                 finite = bool(np.all(np.isfinite(self.mesh.geometry.x)))
                 if not self.comm.allreduce(finite, op=MPI.LAND):
                     self.mesh.geometry.x[:] = x_prev
                     raise RunFailure(step + 1, t + dt, "non-finite node positions")
-                # with the limiter, solve_step has already tested this very update
-                ninv = 0 if self.scene["time.adaptive"] else self.inversion.count()
+                # with the limiter, solve_step has already tested this very update (and
+                # advance tests the extrapolated one)
+                ninv = (0 if self.scene["time.adaptive"] or self.scene["time.scheme"] != "euler"
+                        else self.inversion.count())
                 if ninv:
                     self.mesh.geometry.x[:] = x_prev
                     raise RunFailure(step + 1, t + dt,
@@ -424,6 +460,7 @@ class Simulation:
                           rows=writer.nrows, solves=self.solves,
                           max_self_intersections=self.max_intersections,
                           redistribution_rejected=self.redistribution_rejected,
+                          extrapolation_rejected=self.extrapolation_rejected,
                           timings=dict(self.solver.timings),
                           linear_solver=dict(self.solver.stats))
             writer.close()

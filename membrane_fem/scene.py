@@ -71,6 +71,9 @@ KEYS: dict[str, Key] = {
     "time.dt": Key(float, None, _finite_pos, "a finite number > 0",
                    doc="time step; default 0.0012 / Gamma^2 (0.0012 when Gamma = 0)"),
     "time.t_end": Key(float, REQUIRED, _finite_pos, "a finite number > 0"),
+    "time.scheme": Key(str, "euler", choices=("euler", "extrapolated"),
+                       doc="euler: linearly implicit Euler (first order); extrapolated: two half "
+                           "steps and Richardson extrapolation (second order, 3 solves/step)"),
     "time.max_steps": Key(int, 1_000_000, lambda n: n >= 1, ">= 1"),
     "time.adaptive": Key(bool, True, doc="shorten steps whose largest node displacement would "
                                          "exceed time.max_move (then grow back to time.dt)"),

@@ -23,14 +23,15 @@ def fit_slope(h, err, last: int = 3) -> float:
 @functools.lru_cache(maxsize=None)
 def run_mode(l: int, gamma: float, dt: float, vertices: int, nsteps: int,
              amplitude: float = 1e-4, curvature_degree: int = 2,
-             redistribute: bool = False) -> tuple:
+             redistribute: bool = False, scheme: str = "euler") -> tuple:
     """Run a single-mode scene in-process; returns (t, amplitude, residual/D, area_drift) rows."""
     from membrane_fem import scene as sc
     from membrane_fem.run import Simulation
 
     s = sc.load({"gamma": gamma,
                  "initial": {"kind": "mode", "l": l, "amplitude": amplitude},
-                 "time": {"dt": dt, "t_end": dt * nsteps}, "output": {"shapes": False},
+                 "time": {"dt": dt, "t_end": dt * nsteps, "scheme": scheme},
+                 "output": {"shapes": False},
                  "bending": {"curvature_degree": curvature_degree},
                  "mesh": {"vertices": vertices, "redistribute": redistribute}})
     rows = Simulation(s).run(None, progress=False)

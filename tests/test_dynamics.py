@@ -85,3 +85,14 @@ def test_area_drift_100_steps(noise_run):
     assert len(noise_run) == 101
     drift = max(abs(r["area_drift"]) for r in noise_run)
     assert drift < 1e-4, drift
+
+
+def test_extrapolated_scheme_second_order_at_paper_dt():
+    """time.scheme = "extrapolated": Gamma = 1, l = 4 (dominant) growth within 2% of theory at
+    the paper's dt = 0.0012, and the rate converges at second order in dt (Euler: first)."""
+    theory = float(growth_rate_theory(4, 1.0))
+    rates = [mode_rate(4, 1.0, dt, 412, n, skip, amplitude=1e-3, scheme="extrapolated")
+             for dt, n, skip in ((1.2e-3, 12, 2), (6e-4, 24, 4), (3e-4, 48, 8))]
+    order = np.log2((rates[0] - rates[1]) / (rates[1] - rates[2]))
+    assert abs(rates[0] / theory - 1) < 0.02, rates
+    assert 1.6 < order < 2.4, (order, rates)
