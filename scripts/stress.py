@@ -13,7 +13,7 @@ Outcome per run:
 
 Writes docs/benchmarks/stress.json and the table in docs/robustness.md.
 
-Usage: ./mf python scripts/stress.py [--quick] [--steps 30] [--timeout 1800]
+Usage: ./mf python scripts/stress.py [--quick] [--steps 30] [--timeout 1800] [--merge]
 """
 
 from __future__ import annotations
@@ -62,8 +62,9 @@ def cases(quick: bool):
         if c not in seen:
             seen.append(c)
     seen.append(dict(base, gamma=5.0, factor=8, redistribute=True))
-    if not quick:  # the hardest corner on the finest mesh
+    if not quick:  # the hardest corner on the finest mesh, and a gentler noise there
         seen.append(dict(base, gamma=5.0, factor=8, vertices=12208, amplitude=FINE_AMPLITUDE))
+        seen.append(dict(base, vertices=12208, amplitude=1e-4))
     return seen
 
 
@@ -114,33 +115,23 @@ def run_case(c: dict, steps: int, timeout: float, tmp: Path) -> dict:
     return res
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="meshes up to 3230 vertices only")
-    ap.add_argument("--steps", type=int, default=30, help="nominal steps per run")
-    ap.add_argument("--timeout", type=float, default=1800.0)
-    args = ap.parse_args()
-    results = []
-    with tempfile.TemporaryDirectory() as d:
-        for c in cases(args.quick):
-            res = run_case(c, args.steps, args.timeout, Path(d))
-            results.append(res)
-            print(json.dumps(res), flush=True)
+def write(results: list[dict], steps: int) -> str:
+    """docs/benchmarks/stress.json and the table in docs/robustness.md; returns the summary."""
     OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps({"steps": args.steps, "runs": results}, indent=2) + "\n")
+    OUT.write_text(json.dumps({"steps": steps, "runs": results}, indent=2) + "\n")
     lines = ["| Γ | Δt / nominal | vertices | amplitude | limiter | redistribution | outcome | "
              "t reached | steps | min Δt | min quality | wall s | cause |",
              "| --- " * 13 + "|"]
     for r in results:
         lines.append(f"| {r['gamma']} | {r['factor']} | {r['vertices']} | {r['amplitude']} | "
                      f"{'on' if r['adaptive'] else 'off'} | "
-                     f"{'on' if r['redistribute'] else 'off'} | {r['outcome']} | "
+                     f"{'on' if r.get('redistribute') else 'off'} | {r['outcome']} | "
                      f"{r['t_reached']:.4g} | {r['rows']} | {r['min_dt']:.3g} | "
-                     f"{r['min_quality']:.3g} | {r['wall_s']} | "
+                     f"{r.get('min_quality', float('nan')):.3g} | {r['wall_s']} | "
                      f"{r.get('cause', '').replace('|', '/')} |")
     counts = {k: sum(r["outcome"] == k for r in results)
               for k in ("finished", "stopped", "refused", "blew up")}
-    summary = (f"{len(results)} runs of {args.steps} nominal steps: {counts['finished']} "
+    summary = (f"{len(results)} runs of {steps} nominal steps: {counts['finished']} "
                f"finished, {counts['stopped']} stopped cleanly, {counts['refused']} refused at "
                f"set-up, {counts['blew up']} blew up.")
     text = DOC.read_text()
@@ -149,7 +140,36 @@ def main() -> None:
     head, rest = text.split(BEGIN)
     _, tail = rest.split(END)
     DOC.write_text(f"{head}{BEGIN}\n{summary}\n\n" + "\n".join(lines) + f"\n{END}{tail}")
-    print(summary)
+    return summary
+
+
+_CASE_KEYS = ("gamma", "factor", "vertices", "amplitude", "adaptive", "redistribute")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="meshes up to 3230 vertices only")
+    ap.add_argument("--steps", type=int, default=30, help="nominal steps per run")
+    ap.add_argument("--timeout", type=float, default=1800.0)
+    ap.add_argument("--merge", action="store_true",
+                    help="keep the runs already in docs/benchmarks/stress.json (same --steps) "
+                         "and run only the missing cases")
+    args = ap.parse_args()
+    results: list[dict] = []
+    if args.merge and OUT.exists():
+        old = json.loads(OUT.read_text())
+        if old.get("steps") == args.steps:
+            results = old["runs"]
+    done = [{k: r.get(k, False) for k in _CASE_KEYS} for r in results]
+    with tempfile.TemporaryDirectory() as d:
+        for c in cases(args.quick):
+            if c in done:
+                continue
+            res = run_case(c, args.steps, args.timeout, Path(d))
+            results.append(res)
+            print(json.dumps(res), flush=True)
+            write(results, args.steps)  # after every run: an interrupted sweep loses nothing
+    print(write(results, args.steps))
 
 
 if __name__ == "__main__":
