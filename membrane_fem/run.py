@@ -172,7 +172,6 @@ class Simulation:
             self.columns.append("redistribution_move")
         self.redistribution_move = 0.0
         self.redistribution_rejected = 0
-        self.step_error = 0.0  # |X_{1/2,1/2} - X_euler|_max of the last extrapolated step
         self.extrapolation_rejected = 0
         self._quality_warned = False
         self.area0 = None
@@ -271,8 +270,6 @@ class Simulation:
             self.solver.move(0.5 * dt)
         x_half = x.copy()
         x[:] = 2.0 * x_half - x_euler
-        diff = np.abs(x_half - x_euler).max(initial=0.0)
-        self.step_error = self.comm.allreduce(float(diff), op=MPI.MAX)
         if self.inversion.count():
             x[:] = x_half
             self.extrapolation_rejected += 1
