@@ -116,3 +116,44 @@ def growth_rate_theory(l: int | np.ndarray, gamma: float) -> np.ndarray:
 def fit_rate(t: np.ndarray, amplitude: np.ndarray) -> float:
     """Exponential rate of |amplitude|(t) by a linear least-squares fit of its logarithm."""
     return float(np.polyfit(np.asarray(t), np.log(np.abs(np.asarray(amplitude))), 1)[0])
+
+
+def linear_window(t: np.ndarray, y: np.ndarray, *, tol: float = 0.002,
+                  min_points: int = 5) -> tuple[int, int]:
+    """The longest run of samples [i, j) over which y(t) is a straight line.
+
+    "Straight" means the RMS deviation from the least-squares line is at most ``tol`` (for
+    y = log S: a relative deviation of ~``tol``). Used to find the linear-growth window of a
+    mode's power: before it the mesh-scale transient, after it nonlinear saturation. O(n^2) fits
+    from running sums.
+
+    Returns:
+        (i, j): the window's first index and one past its last.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    n = len(t)
+    if n < min_points:
+        raise ValueError(f"need at least {min_points} samples, got {n}")
+    c = [np.concatenate([[0.0], np.cumsum(v)]) for v in (np.ones(n), t, y, t * t, t * y, y * y)]
+    best = (0, min_points)
+    for i in range(n - min_points + 1):
+        j = np.arange(i + min_points, n + 1)
+        m, st, sy, stt, sty, syy = (ci[j] - ci[i] for ci in c)
+        vt = stt - st * st / m
+        cov = sty - st * sy / m
+        vy = syy - sy * sy / m
+        ssr = np.maximum(vy - cov * cov / np.maximum(vt, 1e-300), 0.0)
+        ok = np.flatnonzero(np.sqrt(ssr / m) <= tol)
+        if len(ok) and j[ok[-1]] - i > best[1] - best[0]:
+            best = (i, int(j[ok[-1]]))
+    return best
+
+
+def growth_rate_from_power(t: np.ndarray, S: np.ndarray, **window) -> tuple[float, int, int]:
+    """Growth rate sigma of a degree from its power S(t) ~ exp(2 sigma t): half the slope of
+    log S over the automatically chosen linear window; returns (sigma, i, j)."""
+    logS = np.log(np.asarray(S, dtype=float))
+    i, j = linear_window(t, logS, **window)
+    slope = np.polyfit(np.asarray(t, dtype=float)[i:j], logS[i:j], 1)[0]
+    return 0.5 * float(slope), i, j

@@ -38,3 +38,18 @@ def test_fit_recovers_exact_coefficients():
     _, th, ph = spherical_angles(v, np.zeros(3))
     pts = v * (real_sph_harm(8, th, ph) @ c)[:, None]
     assert np.abs(fit_coefficients(pts, np.zeros(3), 8) - c).max() < 1e-12
+
+
+def test_growth_window_recovers_a_known_exponential():
+    """Power of a mode: a decaying transient, then exp(2 sigma t), then saturation. The window
+    is found automatically (default tolerance) and sigma comes back to 0.3% (measured -0.16%;
+    a looser tolerance admits the onset of saturation: -0.5% at tol = 0.01)."""
+    from membrane_fem.spectral import growth_rate_from_power
+
+    sigma = 40.0
+    t = np.linspace(0.0, 0.2, 401)
+    amp = 1e-4 * np.exp(sigma * t) / np.sqrt(1.0 + (1e-4 * np.exp(sigma * t) / 0.05) ** 2)
+    S = amp**2 + 1e-6 * np.exp(-400.0 * t)  # transient, growth, saturation at amplitude 0.05
+    rate, i, j = growth_rate_from_power(t, S)
+    assert abs(rate / sigma - 1) < 3e-3, (rate, t[i], t[j - 1])
+    assert t[i] > 0.01 and t[j - 1] < 0.15, (t[i], t[j - 1])  # excludes both ends
