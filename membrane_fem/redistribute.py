@@ -83,22 +83,22 @@ class TangentialRedistribution:
         flag.scatter_forward()
         self.is_vertex = flag.array > 0
 
-    def _sum_over_ranks(self, values: np.ndarray, counts: np.ndarray) -> np.ndarray:
-        """Complete per-node sums (n, 3) and counts (n,) over ranks; returns the mean (n, 3)."""
+    def _accumulate(self, nodes: np.ndarray, values: np.ndarray,
+                    weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Mean over cells of per-(cell, local node) values, per geometry node, completed over
+        ranks with the geometry index map. ``weights`` (0/1 per entry) selects the entries that
+        count. Returns (mean (n, 3), count (n,)); the mean is 0 where the count is 0."""
+        flat = nodes.ravel()
+        w = np.ones(flat.shape) if weights is None else weights.ravel().astype(float)
+        sums = np.stack([np.bincount(flat, values[..., k].ravel() * w, minlength=self.nn)
+                         for k in range(3)], axis=1)
+        counts = np.bincount(flat, w, minlength=self.nn)
         vec = self._vec
-        vec.array[:] = np.concatenate([values, counts[:, None]], axis=1).ravel()
+        vec.array[:] = np.concatenate([sums, counts[:, None]], axis=1).ravel()
         vec.scatter_reverse(la.InsertMode.add)
         vec.scatter_forward()
         a = vec.array.reshape(-1, 4)
-        return a[:, :3] / np.maximum(a[:, 3:], 1e-300)
-
-    def _accumulate(self, nodes: np.ndarray, values: np.ndarray) -> np.ndarray:
-        """Mean over cells of per-(cell, local node) values, per geometry node (all ranks)."""
-        flat = nodes.ravel()
-        sums = np.stack([np.bincount(flat, values[..., k].ravel(), minlength=self.nn)
-                         for k in range(3)], axis=1)
-        counts = np.bincount(flat, minlength=self.nn).astype(float)
-        return self._sum_over_ranks(sums, counts)
+        return a[:, :3] / np.maximum(a[:, 3:], 1e-300), a[:, 3].copy()
 
     def normals(self) -> np.ndarray:
         """Unit normal at every geometry node: mean of the cells' unit P2 Jacobian normals."""
@@ -107,7 +107,7 @@ class TangentialRedistribution:
         j2 = np.einsum("pd,mdk->mpk", self.dphi[1], xc)
         nrm = np.cross(j1, j2)
         nrm /= np.maximum(np.linalg.norm(nrm, axis=2, keepdims=True), 1e-300)
-        n = self._accumulate(self.dofmap, nrm)
+        n, _ = self._accumulate(self.dofmap, nrm)
         return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
     def vertex_targets(self) -> np.ndarray:
@@ -122,7 +122,7 @@ class TangentialRedistribution:
             e = b - a
             # in the cell's plane, perpendicular to the opposite edge, toward corner c
             apex[:, c] = 0.5 * (a + b) + (np.sqrt(3.0) / 2.0) * np.cross(nf, e)
-        return self._accumulate(self.dofmap[:, :3], apex)
+        return self._accumulate(self.dofmap[:, :3], apex)[0]
 
     def _on_old_surface(self, disp: np.ndarray) -> np.ndarray:
         """New node positions: each node moved by the tangential ``disp`` *along the current
@@ -151,18 +151,10 @@ class TangentialRedistribution:
         tol = 1e-10
         inside = (r >= -tol) & (s >= -tol) & (r + s <= 1.0 + tol)
         y = np.einsum("mpd,mdk->mpk", _p2_basis(r, s), xc)  # (m, 6, 3)
-        sums = np.stack([np.bincount(self.dofmap.ravel(), (y[..., k] * inside).ravel(),
-                                     minlength=self.nn) for k in range(3)], axis=1)
-        counts = np.bincount(self.dofmap.ravel(), inside.ravel().astype(float),
-                             minlength=self.nn)
-        vec = self._vec
-        vec.array[:] = np.concatenate([sums, counts[:, None]], axis=1).ravel()
-        vec.scatter_reverse(la.InsertMode.add)
-        vec.scatter_forward()
-        a = vec.array.reshape(-1, 4)
-        found = a[:, 3] > 0
+        mean, count = self._accumulate(self.dofmap, y, weights=inside)
+        found = count > 0
         out = x + disp  # fallback: the tangent plane
-        out[found] = a[found, :3] / a[found, 3:]
+        out[found] = mean[found]
         moved = np.any(disp != 0.0, axis=1)
         out[~moved] = x[~moved]
         return out
@@ -178,7 +170,7 @@ class TangentialRedistribution:
         # edge nodes: to the middle of the chord of their moved end vertices
         xv = x + d
         mids = 0.5 * (xv[self.dofmap[:, _EDGE_ENDS[:, 0]]] + xv[self.dofmap[:, _EDGE_ENDS[:, 1]]])
-        c = self._accumulate(self.dofmap[:, 3:], mids)
+        c, _ = self._accumulate(self.dofmap[:, 3:], mids)
         e = c - x
         e -= np.sum(e * n, axis=1, keepdims=True) * n
         e[self.is_vertex] = 0.0
