@@ -328,7 +328,7 @@ class MembraneSolver:
         barr[nloc:] = 0.0
         tock = time.perf_counter()
         self.timings["assemble"] += tock - tick
-        self._factor_and_solve(tock)
+        self._factor_and_solve()
         xa = self.xaug.getArray(readonly=True)
         finite = bool(np.all(np.isfinite(xa)))
         if not self.comm.allreduce(finite, op=MPI.LAND):
@@ -350,7 +350,7 @@ class MembraneSolver:
         self.stats["factorisations"] += 1
         self._factor_due = False
 
-    def _factor_and_solve(self, tick: float) -> None:
+    def _factor_and_solve(self) -> None:
         """Direct LU solve, or the lagged-LU GMRES solve with refactorisation on demand."""
         if not self.lagged or self._factor_due:
             self._factor()
