@@ -139,6 +139,7 @@ class _Points:
     local: np.ndarray  # (n,) bool: this rank contributes to the point (its force is complete)
     owned: np.ndarray  # (n,) bool: this rank counts the point's energy and node force
     contrib_point: np.ndarray  # (c,) merged point of each of this rank's contributions
+    rows: np.ndarray | None = None  # (n, 3) global velocity rows of each point's nearest node
 
 
 class TangentPointContact:
@@ -164,6 +165,14 @@ class TangentPointContact:
         self.imap = mesh.geometry.index_map()
         self._grad_vec = la.vector(self.imap, 3)
         self._geom: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        #: Global rows of the velocity unknowns at each local geometry node (for stiffness()).
+        self.node_rows: np.ndarray | None = None
+        self._last: tuple[_Points, np.ndarray] | None = None
+
+    def set_node_rows(self, rows: np.ndarray) -> None:
+        """Global matrix rows (n_nodes_local_with_ghosts, 3) of the velocity at each geometry
+        node; needed by :meth:`stiffness`."""
+        self.node_rows = np.asarray(rows, dtype=np.int64).reshape(-1, 3)
 
     # ---------------------------------------------------------------- geometry of subfaces
     def _level0(self) -> tuple[np.ndarray, np.ndarray]:
@@ -223,6 +232,9 @@ class TangentPointContact:
         w = np.repeat(area / 3.0, 3)
         mine = {"key": self._keys(ccell, cbary), "y": y, "wn": nu * w[:, None], "w": w,
                 "rank": np.full(len(w), self.comm.rank, dtype=np.int64)}
+        if self.node_rows is not None:  # nearest node: exact for vertices and edge midpoints
+            near = self.dofmap[ccell, np.argmax(phi, axis=1)] if S else np.zeros(0, np.int64)
+            mine["rows"] = self.node_rows[near]
         parts = [mine]
         if self.comm.size > 1:
             parts += self._exchange(mine)
@@ -242,6 +254,8 @@ class TangentPointContact:
         local[inv[: len(w)]] = True
         pts = _Points(y=ally[first], nu=nu_p, w=wsum, local=local,
                       owned=owner == self.comm.rank, contrib_point=inv[: len(w)])
+        if self.node_rows is not None:
+            pts.rows = np.concatenate([q["rows"] for q in parts])[first]
         return pts, ccell, phi
 
     def _exchange(self, mine: dict) -> list[dict]:
@@ -336,6 +350,7 @@ class TangentPointContact:
             flagged_cells[cells[flag]] = True
             cells, corners = _split(cells, corners, flag)
         energy, grad = self._kernel(pts, pairs, p.alpha)
+        self._last = (pts, pairs)
         # node gradient: transpose of the geometry map, once per point (by its owner), using the
         # first of this rank's contributions to that point
         ncon = len(pts.contrib_point)
@@ -365,6 +380,133 @@ class TangentPointContact:
             nflagged=comm.allreduce(int(flagged_cells.sum()), op=MPI.SUM),
             max_pressure=comm.allreduce(float(press[pts.owned].max(initial=0.0)), op=MPI.MAX),
             seconds=time.perf_counter() - tick)
+
+    # ---------------------------------------------------------------- linearisation
+    def stiffness(self, rel_cut: float = 1e-4,
+                  positive: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """This rank's share of the contact stiffness at the last :meth:`evaluate`, as COO.
+
+        The Hessian of E_c with respect to the final-level point positions (frozen normals and
+        weights, as the force), each pair's term projected onto its positive semi-definite part,
+        lumped to each point's nearest geometry node (exact for vertex and edge-midpoint points,
+        i.e. for ``depth <= 1``) and returned as entries (rows, cols, values) in the global
+        velocity rows set by :meth:`set_node_rows`. Summed over ranks (duplicates add), it is
+        the matrix H with ``f(X + dX) ~ f(X) - H dX`` in the contacting directions. Only facing
+        pairs (``nu_i . nu_j < 0``) enter, and pair terms whose Hessian (a bound on its
+        Frobenius norm) is below ``rel_cut`` of the largest are left out. ``positive=False``
+        keeps the exact (indefinite) pair Hessians, for tests. The solver adds ``dt H`` to the velocity block (linearly implicit
+        contact, docs/formulation.md).
+        """
+        if self.node_rows is None:
+            raise RuntimeError("stiffness() needs set_node_rows() before evaluate()")
+        empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+        if self._last is None:
+            return empty
+        pts, pairs = self._last
+        alpha = self.params.alpha
+        # facing pairs only (opposed normals): two sheets in contact. Pairs on one smooth sheet
+        # (nu_i . nu_j > 0) carry no contact stiffness; including them would change the
+        # dynamics of an uncontacted shape at O(dt) and fill the matrix everywhere.
+        pairs = pairs[np.einsum("ij,ij->i", pts.nu[pairs[:, 0]], pts.nu[pairs[:, 1]]) < 0.0]
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = pts.y[i] - pts.y[j]
+        ww = self.params.xi * pts.w[i] * pts.w[j]
+        # the two slots of each pair: K(d; nu_i) counted by i's owner, K(-d; nu_j) by j's
+        slots = [(pts.owned[i] * ww, d, pts.nu[i]), (pts.owned[j] * ww, -d, pts.nu[j])]
+        coef = [(c[:, None] * np.stack(_hessian_coefficients(dd, nu, alpha), axis=1), dd, nu)
+                for c, dd, nu in slots]
+        r = np.sqrt(np.einsum("ij,ij->i", d, d))
+        # a bound on the Frobenius norm of each slot's Hessian (|nu| = 1)
+        size = np.maximum(*[np.abs(cf) @ np.array([1.0, 0.0, 0.0, np.sqrt(3.0)])
+                            + 2.0 * np.abs(cf[:, 1]) * r + np.abs(cf[:, 2]) * r * r
+                            for cf, _, _ in coef])
+        top = self.comm.allreduce(float(size.max(initial=0.0)), op=MPI.MAX)
+        keep = size > rel_cut * top
+        if not top or not keep.any():
+            return empty
+        if positive:
+            h = sum(_psd_hessian(cf[keep], dd[keep], nu[keep]) for cf, dd, nu in coef)
+        else:
+            h = sum(_from_coefficients(cf[keep], dd[keep], nu[keep])
+                    for cf, dd, nu in coef)
+        ri, rj = pts.rows[i[keep]], pts.rows[j[keep]]
+        # diagonal blocks summed per node row triple; the two off-diagonal blocks per pair
+        nodes, inv = np.unique(np.concatenate([ri[:, 0], rj[:, 0]]), return_inverse=True)
+        hd = np.concatenate([h, h]).reshape(-1, 9)
+        diag = np.stack([np.bincount(inv, hd[:, k], minlength=len(nodes)) for k in range(9)],
+                        axis=1).reshape(-1, 3, 3)
+        base = np.concatenate([ri, rj])[np.unique(inv, return_index=True)[1]]
+        blocks = [(base, base, diag), (ri, rj, -h), (rj, ri, -h)]
+        rows = [np.broadcast_to(R[:, :, None], v.shape).ravel() for R, _, v in blocks]
+        cols = [np.broadcast_to(C[:, None, :], v.shape).ravel() for _, C, v in blocks]
+        return (np.concatenate(rows), np.concatenate(cols),
+                np.concatenate([v.ravel() for _, _, v in blocks]))
+
+
+def _hessian_coefficients(d: np.ndarray, nu: np.ndarray, alpha: float):
+    """(a, b, c, e) with Hess_d K = a nu nu^T + b (nu d^T + d nu^T) + c d d^T + e I.
+
+    K = |nu . d|^alpha / |d|^(2 alpha); with s = nu . d, r^2 = d . d, p = sgn(s)|s|^(alpha-1),
+    inv = r^(-2 alpha), K = s p inv: a = alpha(alpha-1) inv |s|^(alpha-2),
+    b = -2 alpha^2 inv p / r^2, c = 4 alpha(alpha+1) K / r^4, e = -2 alpha K / r^2
+    (checked against finite differences in tests/test_contact.py).
+    """
+    r2 = np.einsum("ij,ij->i", d, d)
+    s = np.einsum("ij,ij->i", nu, d)
+    inv = _power(1.0 / r2, alpha)
+    q = _power(np.abs(s), alpha - 2.0)
+    K = s * s * q * inv
+    return (alpha * (alpha - 1.0) * inv * q, -2.0 * alpha**2 * inv * s * q / r2,
+            4.0 * alpha * (alpha + 1.0) * K / r2**2, -2.0 * alpha * K / r2)
+
+
+def _kernel_hessian(d: np.ndarray, nu: np.ndarray, alpha: float) -> np.ndarray:
+    """Hess_d K as (m, 3, 3) blocks (see :func:`_hessian_coefficients`)."""
+    return _from_coefficients(np.stack(_hessian_coefficients(d, nu, alpha), axis=1), d, nu)
+
+
+def _from_coefficients(coef: np.ndarray, d: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """a nu nu^T + b (nu d^T + d nu^T) + c d d^T + e I as (m, 3, 3) blocks."""
+    a, b, c, e = coef.T
+    nd = nu[:, :, None] * d[:, None, :]
+    return (a[:, None, None] * (nu[:, :, None] * nu[:, None, :])
+            + b[:, None, None] * (nd + nd.transpose(0, 2, 1))
+            + c[:, None, None] * (d[:, :, None] * d[:, None, :]) + e[:, None, None] * np.eye(3))
+
+
+def _psd_hessian(coef: np.ndarray, d: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """Positive semi-definite part of a nu nu^T + b (nu d^T + d nu^T) + c d d^T + e I, in closed
+    form: the block acts on span{d, nu} as a 2x2 matrix and as e on the normal to that plane."""
+    a, b, c, e = coef.T
+    r = np.sqrt(np.einsum("ij,ij->i", d, d))
+    u1 = d / r[:, None]
+    g = np.einsum("ij,ij->i", nu, u1)
+    w = nu - g[:, None] * u1
+    dl = np.linalg.norm(w, axis=1)
+    bad = dl < 1e-9  # nu parallel to d: any unit vector normal to d spans the plane
+    if bad.any():
+        trial = np.where(np.abs(u1[bad, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+        w[bad] = np.cross(u1[bad], trial)
+        dl[bad] = np.linalg.norm(w[bad], axis=1)
+        g[bad] = np.sign(g[bad])
+    u2 = w / dl[:, None]
+    dl = np.sqrt(np.maximum(1.0 - g * g, 0.0))
+    # coordinates in (u1, u2): nu = (g, dl), d = (r, 0)
+    p = a * g * g + 2.0 * b * g * r + c * r * r + e
+    q = a * g * dl + b * dl * r
+    t = a * dl * dl + e
+    mean, rad = 0.5 * (p + t), np.hypot(0.5 * (p - t), q)
+    th = 0.5 * np.arctan2(2.0 * q, p - t)
+    v1 = np.cos(th)[:, None] * u1 + np.sin(th)[:, None] * u2
+    v2 = -np.sin(th)[:, None] * u1 + np.cos(th)[:, None] * u2
+    u3 = np.cross(u1, u2)
+
+    def outer(x: np.ndarray) -> np.ndarray:
+        return x[:, :, None] * x[:, None, :]
+
+    return (np.maximum(mean + rad, 0.0)[:, None, None] * outer(v1)
+            + np.maximum(mean - rad, 0.0)[:, None, None] * outer(v2)
+            + np.maximum(e, 0.0)[:, None, None] * outer(u3))
 
 
 def _power(x: np.ndarray, a: float) -> np.ndarray:

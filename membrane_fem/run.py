@@ -153,9 +153,13 @@ class Simulation:
         self.contact = None
         self.contact_energy = 0.0
         self.contact_result: mcontact.ContactResult | None = None
+        self.contact_implicit = False
         if scene["contact.enabled"]:
             params = contact_params(scene, mean_edge_length(self.mesh))
             self.contact = mcontact.TangentPointContact(self.mesh, params)
+            self.contact_implicit = scene["contact.implicit"]
+            if self.contact_implicit:
+                self.contact.set_node_rows(self.solver.node_rows())
             self.columns += ["contact_flagged", "contact_pressure"]
             log.info("contact: xi = %.4g, gap = %.4g, cutoff = %.4g, depth = %d, flag force "
                      "per area %.4g", params.xi, scene["contact.gap"], params.cutoff,
@@ -177,14 +181,20 @@ class Simulation:
         self.area0 = None
         self.solves = 0
 
-    def contact_load(self) -> np.ndarray | None:
-        """Step 1: the contact force on the current shape as a load (None without contact)."""
+    def contact_load(self) -> tuple[np.ndarray, Any] | None:
+        """Step 1: the contact force on the current shape as a load, and with
+        ``contact.implicit`` its stiffness (None without contact)."""
         if self.contact is None:
             return None
         res = self.contact.evaluate()
         self.contact_result = res
+        stiffness = None
+        if self.contact_implicit:
+            tick = time.perf_counter()
+            stiffness = self.contact.stiffness()
+            self.solver.timings["contact"] += time.perf_counter() - tick
         self.solver.timings["contact"] += res.seconds
-        return mcontact.load_vector(res.node_grad, self.solver.node_of_dof)
+        return mcontact.load_vector(res.node_grad, self.solver.node_of_dof), stiffness
 
     def centroid(self) -> np.ndarray:
         vol = self.solver.scalar(self.solver.vol_form)
@@ -231,7 +241,7 @@ class Simulation:
                                           "fast for the mesh")
         raise RunFailure(step, t, "the step limiter did not settle in 20 solves")
 
-    def _solve(self, step: int, t: float, dt: float, load: np.ndarray | None) -> None:
+    def _solve(self, step: int, t: float, dt: float, load: tuple[np.ndarray, Any] | None) -> None:
         """One Onsager solve on the current geometry with step ``dt`` (it enters the implicit
         bending term and the area-drift feedback)."""
         area = self.solver.scalar(self.solver.area_form)
@@ -245,7 +255,7 @@ class Simulation:
         self.solver.area_source.value = beta * (self.area0 - area) / (area * dt)
         self.solves += 1
         try:
-            self.solver.solve(load=load)
+            self.solver.solve(*(load or ()))
         except SolveError as e:
             raise RunFailure(step, t, str(e)) from e
 

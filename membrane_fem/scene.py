@@ -100,6 +100,9 @@ KEYS: dict[str, Key] = {
                           doc="pairs further apart than r_c (units R) are dropped (0: 2.25 "
                               "contact.gap, which is the paper's 0.15 R on its 3230-vertex "
                               "mesh)"),
+    "contact.implicit": Key(bool, False, doc="linearly implicit contact: the load is taken at "
+                                             "X + dt v through its stiffness (removes the "
+                                             "explicit penalty's step-size limit)"),
     "contact.depth": Key(int, 1, lambda n: 0 <= n <= 6, "an integer in [0, 6]",
                          doc="nested 1->4 subdivisions of flagged faces (0: none)"),
     "contact.flag_distance": Key(float, 0.0, _finite_nonneg,

@@ -255,6 +255,21 @@ class MembraneSolver:
         self.zblk = self.b.duplicate()
         self._zero_blocks = [fem.Function(self.Q), fem.Function(self.K)]
         self.mu_rigid = np.zeros(6)
+        self._op = self.Aaug  # the operator of the last solve (Aaug, or Aaug + dt H)
+        self._pmat = self.Aaug  # the matrix whose factorisation the KSP holds
+        self._H: PETSc.Mat | None = None
+
+    def node_rows(self) -> np.ndarray:
+        """Global rows of the bordered system for the velocity at every local geometry node
+        (owned and ghost), shape (n_nodes, 3): where a nodal stiffness enters the matrix."""
+        rs = self.A.getOwnershipRange()[0]
+        own = self.V.dofmap.index_map.size_local
+        f = fem.Function(self.V)
+        f.x.array[: 3 * own] = rs + self.vel_rows[: 3 * own]
+        f.x.scatter_forward()
+        rows = np.full((len(self.mesh.geometry.x), 3), -1, dtype=np.int64)
+        rows[self.node_of_dof] = np.rint(f.x.array.reshape(-1, 3)).astype(np.int64)
+        return rows
 
     # -- per-step work --------------------------------------------------------------------
     def update_curvature(self) -> None:
@@ -282,13 +297,18 @@ class MembraneSolver:
         fpetsc.assign([self.zfun, *self._zero_blocks], self.zblk)
         return self.zblk
 
-    def solve(self, load: np.ndarray | None = None) -> None:
+    def solve(self, load: np.ndarray | None = None,
+              stiffness: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
         """Solve for v^n, lambda^n, kappa^{n+1} on the current geometry.
 
         Args:
             load: Optional nodal virtual-work vector in the velocity space (dof-block layout,
                 shape (ndofs_local_with_ghosts, 3)): the contact hook. Its entries are the forces
                 on the geometry nodes, F(w) = sum_i F_i . w_i.
+            stiffness: Optional stiffness H of the load as COO entries (rows, cols, values) in
+                the rows of :meth:`node_rows` (duplicates and other ranks' entries add): the
+                load is then taken at X^n + dt v, F - dt H v (linearly implicit), i.e. dt H is
+                added to the velocity block.
         """
         tick = time.perf_counter()
         self.update_curvature()
@@ -326,9 +346,15 @@ class MembraneSolver:
         barr = self.baug.getArray()
         barr[:nloc] = self.b.getArray(readonly=True)
         barr[nloc:] = 0.0
+        op = self.Aaug
+        self._H = None
+        if stiffness is not None and self.comm.allreduce(len(stiffness[0]), op=MPI.SUM):
+            self._H = self._coo_matrix(*stiffness)
+            op = self.Aaug.duplicate(copy=True)
+            op.axpy(float(self.dt_c.value), self._H, PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
         tock = time.perf_counter()
         self.timings["assemble"] += tock - tick
-        self._factor_and_solve()
+        self._factor_and_solve(op)
         xa = self.xaug.getArray(readonly=True)
         finite = bool(np.all(np.isfinite(xa)))
         if not self.comm.allreduce(finite, op=MPI.LAND):
@@ -338,10 +364,30 @@ class MembraneSolver:
         fpetsc.assign(self.x, [self.v, self.lam, self.kappa_new])
         mu = xa[nloc:] if self.comm.rank == last else np.zeros(6)
         self.mu_rigid = self.comm.bcast(np.array(mu), root=last)
+        if self._H is not None and self.has_load:  # applied load F - dt H v (for the budget)
+            hv = self._H.createVecLeft()
+            self._H.mult(self.xaug, hv)
+            own = self.V.dofmap.index_map.size_local
+            hrows = hv.getArray(readonly=True)[self.vel_rows[: 3 * own]]
+            self.load.x.array[: 3 * own] -= float(self.dt_c.value) * hrows
+            hv.destroy()
 
-    def _factor(self) -> None:
-        """Numeric LU of the current matrix (the symbolic analysis is reused: fixed pattern)."""
+    def _coo_matrix(self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> PETSc.Mat:
+        """A matrix of the bordered system's layout from COO entries (any rank's rows)."""
+        H = PETSc.Mat().create(self.comm)
+        H.setSizes(self.Aaug.getSizes())
+        H.setType(PETSc.Mat.Type.AIJ)
+        H.setPreallocationCOO(rows.astype(PETSc.IntType), cols.astype(PETSc.IntType))
+        H.setValuesCOO(vals.astype(PETSc.ScalarType))
+        H.assemble()
+        return H
+
+    def _factor(self, op: PETSc.Mat) -> None:
+        """LU of ``op`` (the symbolic analysis is reused while the pattern is that of Aaug)."""
         tick = time.perf_counter()
+        if op is not self._pmat or op is not self._op:
+            self.ksp.setOperators(op, op)
+        self._op = self._pmat = op
         pc = self.ksp.getPC()
         pc.setReusePreconditioner(False)
         pc.setUp()
@@ -350,16 +396,23 @@ class MembraneSolver:
         self.stats["factorisations"] += 1
         self._factor_due = False
 
-    def _factor_and_solve(self) -> None:
-        """Direct LU solve, or the lagged-LU GMRES solve with refactorisation on demand."""
+    def _factor_and_solve(self, op: PETSc.Mat) -> None:
+        """Direct LU solve, or the lagged-LU GMRES solve with refactorisation on demand.
+
+        ``op`` is Aaug or Aaug + dt H; a lagged solve keeps the held factorisation (of an
+        earlier step's operator, whatever its pattern) as the preconditioner of ``op``.
+        """
         if not self.lagged or self._factor_due:
-            self._factor()
+            self._factor(op)
         else:
+            if op is not self._op:
+                self.ksp.setOperators(op, self._pmat)
+                self._op = op
             self.ksp.getPC().setReusePreconditioner(True)
         tick = time.perf_counter()
         self.ksp.solve(self.baug, self.xaug)
         if self.lagged and self.ksp.getConvergedReason() <= 0:
-            self._factor()  # the old factorisation no longer preconditions well: refactor
+            self._factor(op)  # the old factorisation no longer preconditions well: refactor
             tick = time.perf_counter()
             self.ksp.solve(self.baug, self.xaug)
         self.timings["solve"] += time.perf_counter() - tick

@@ -26,18 +26,25 @@ def main(out: str) -> None:
     mesh = create_surface_mesh(comm, x, c, 2)
     ct = TangentPointContact(mesh, ContactParams(xi=1e-4, depth=2, cutoff=0.3,
                                                  flag_pressure=0.02))
-    res = ct.evaluate()
     im = mesh.geometry.index_map()
     own = im.size_local
-    gid = np.asarray(mesh.geometry.input_global_indices)[:own]
+    allgid = np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)
+    ct.set_node_rows(3 * allgid[:, None] + np.arange(3))  # rows in input numbering
+    res = ct.evaluate()
+    stiff = ct.stiffness(rel_cut=0.0)
+    gid = allgid[:own]
     parts = comm.gather((gid, res.node_grad[:own]), root=0)
+    coo = comm.gather(stiff, root=0)
     if comm.rank == 0:
         n = sum(len(p[0]) for p in parts)
         grad = np.zeros((n, 3))
         for g, v in parts:
             grad[g] = v
+        rows, cols, vals = (np.concatenate(z) for z in zip(*coo))
+        H = np.zeros((3 * n, 3 * n))
+        np.add.at(H, (rows, cols), vals)
         np.savez(out, energy=res.energy, grad=grad, npoints=res.npoints,
-                 nflagged=res.nflagged, ranks=comm.size)
+                 nflagged=res.nflagged, ranks=comm.size, H=H)
 
 
 if __name__ == "__main__":

@@ -4,6 +4,9 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
+import scipy.sparse
+
+from membrane_fem import contact as mcontact
 from membrane_fem.contact import (ContactParams, TangentPointContact, flat_sheet_pressure,
                                   xi_for_gap)
 from membrane_fem.geometry import create_surface_mesh
@@ -193,3 +196,84 @@ def test_bad_parameters():
         ContactParams(xi=1.0, depth=7)
     with pytest.raises(ValueError, match="exponents"):
         ContactParams(xi=1.0, alpha=2.0)
+
+
+# ---------------------------------------------------------------- linearised (implicit) contact
+@pytest.mark.parametrize("alpha", [3.0, 4.0])
+def test_kernel_hessian_matches_gradient_differences(alpha):
+    """The closed-form Hessian of K = |nu.d|^alpha / |d|^(2 alpha) against central differences
+    of its gradient (the kernel of the force)."""
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(50, 3))
+    nu = rng.normal(size=(50, 3))
+    nu /= np.linalg.norm(nu, axis=1)[:, None]
+
+    def grad(dd):
+        a, b, c, e = mcontact._hessian_coefficients(dd, nu, alpha)
+        s = np.einsum("ij,ij->i", nu, dd)
+        r2 = np.einsum("ij,ij->i", dd, dd)
+        K = np.abs(s) ** alpha / r2**alpha
+        return alpha * s[:, None] * np.abs(s[:, None]) ** (alpha - 2) / r2[:, None] ** alpha * nu \
+            - 2 * alpha * (K / r2)[:, None] * dd
+
+    H = mcontact._kernel_hessian(d, nu, alpha)
+    eps = 1e-6
+    fd = np.stack([(grad(d + eps * np.eye(3)[k]) - grad(d - eps * np.eye(3)[k])) / (2 * eps)
+                   for k in range(3)], axis=2)
+    assert np.abs(H - fd).max() < 1e-7 * np.abs(H).max()
+
+
+def test_psd_part_in_closed_form_matches_eigh():
+    """The 2x2-plane closed form of the positive part equals the eigendecomposition, also for
+    nu parallel and antiparallel to d."""
+    rng = np.random.default_rng(4)
+    d = rng.normal(size=(400, 3))
+    nu = rng.normal(size=(400, 3))
+    nu[:4] = d[:4]
+    nu[4:8] = -d[4:8]
+    nu /= np.linalg.norm(nu, axis=1)[:, None]
+    coef = np.stack(mcontact._hessian_coefficients(d, nu, 4.0), axis=1)
+    coef *= rng.uniform(-1.0, 2.0, size=coef.shape)  # also indefinite and negative blocks
+    a, b, c, e = coef.T
+    nd = nu[:, :, None] * d[:, None, :]
+    H = (a[:, None, None] * nu[:, :, None] * nu[:, None, :] + b[:, None, None] * (nd + nd.mT)
+         + c[:, None, None] * d[:, :, None] * d[:, None, :] + e[:, None, None] * np.eye(3))
+    lam, vec = np.linalg.eigh(H)
+    ref = np.einsum("mik,mk,mjk->mij", vec, np.maximum(lam, 0.0), vec)
+    got = mcontact._psd_hessian(coef, d, nu)
+    assert np.abs(got - ref).max() < 1e-12 * np.abs(ref).max()
+    assert np.linalg.eigvalsh(got).min() > -1e-12 * np.abs(ref).max()
+
+
+@pytest.mark.parametrize("depth", [0, 1])
+def test_stiffness_is_the_derivative_of_the_force(depth):
+    """Pushing one sheet toward the other: the exact stiffness times the push equals the change
+    of the node gradient (frozen normals and subdivision); its positive part is symmetric,
+    semi-definite and at least as stiff along the push."""
+    mesh, ct, res, flags = _curved_pair(8, depth)
+    X = mesh.geometry.x
+    n = len(X)
+    ct.set_node_rows(np.arange(3 * n).reshape(n, 3))
+    ct.evaluate(flags=flags)
+
+    def matrix(positive):
+        rows, cols, vals = ct.stiffness(rel_cut=0.0, positive=positive)
+        return scipy.sparse.coo_matrix((vals, (rows, cols)), shape=(3 * n, 3 * n)).toarray()
+
+    H, Hp = matrix(False), matrix(True)
+    top = X[:, 2] > np.median(X[:, 2])
+    move = np.zeros_like(X)
+    move[top, 2] = -1.0  # the upper sheet toward the lower one
+    x0 = X.copy()
+    eps = 1e-6
+    g = []
+    for sgn in (1.0, -1.0):
+        X[:] = x0 + sgn * eps * move
+        g.append(ct.evaluate(flags=flags, frozen=True).node_grad)
+    X[:] = x0
+    fd = ((g[0] - g[1]) / (2 * eps)).ravel()
+    m = move.ravel()
+    assert np.linalg.norm(H @ m - fd) < 1e-6 * np.linalg.norm(fd)
+    assert np.abs(Hp - Hp.T).max() < 1e-12 * np.abs(Hp).max()
+    assert np.linalg.eigvalsh(Hp).min() > -1e-10 * np.abs(Hp).max()
+    assert m @ Hp @ m >= m @ H @ m > 0

@@ -45,6 +45,29 @@ def test_collapse_with_and_without_contact(tmp_path):
     assert max(f["self_intersections"] for f in _frames(off)) > 0
 
 
+def test_implicit_contact_same_before_contact_and_holds_after(tmp_path):
+    """contact.implicit: identical to the explicit load until facing sheets appear (no stiffness
+    is added to an uncontacted shape), then through first contact without self-intersection."""
+    exp, imp = tmp_path / "exp", tmp_path / "imp"
+    short = [a if a != "time.t_end=0.07" else "time.t_end=0.05" for a in SMALL]
+    for out, flag in ((exp, "false"), (imp, "true")):
+        r = _cli("run", "collapse", "--out", str(out), *short, "--set",
+                 f"contact.implicit={flag}")
+        assert r.returncode == 0, r.stderr
+    a, b = _rows(exp / "timeseries.csv"), _rows(imp / "timeseries.csv")
+    first = next(i for i, row in enumerate(a) if row["contact_flagged"] > 0)
+    same = [all(abs(x[k] - y[k]) <= 1e-10 * max(abs(x[k]), 1.0)
+                for k in ("t", "E_b", "E_c", "D", "max_speed")) for x, y in zip(a, b)]
+    # facing pairs enter the cutoff (and the stiffness begins) one step before faces are flagged
+    assert all(same[: first - 1]) and first > 20
+    assert any(row["contact_flagged"] > 0 for row in b) and b[-1]["t"] == pytest.approx(0.05)
+    assert all(f["self_intersections"] == 0 for f in _frames(imp))
+    # the applied load includes -dt H v: the budget stays closed as well as the explicit one's
+    res = [abs(row["residual"]) / row["D"] for row in b[first:]]
+    ref = [abs(row["residual"]) / row["D"] for row in a[first:]]
+    assert max(res) < 1.5 * max(ref)
+
+
 @pytest.mark.slow
 def test_paper_mesh_collapse_never_intersects(tmp_path):
     """The shipped collapse scene (Gamma = 1, 3230 vertices): through first contact into

@@ -50,7 +50,8 @@ def test_two_ranks_match_serial(tmp_path):
 
 @pytest.mark.skipif(_mpiexec() is None, reason="no mpiexec next to the interpreter or on PATH")
 def test_contact_independent_of_partition(tmp_path):
-    """Contact energy and node forces (depth 2, flagged faces on both ranks) match serial."""
+    """Contact energy, node forces and stiffness (depth 2, flagged faces on both ranks) match
+    serial."""
     env = dict(os.environ, PYTHONWARNINGS="ignore")
     case = str(Path(__file__).parent / "mpi_contact_case.py")
     r1 = subprocess.run([sys.executable, case, str(tmp_path / "s.npz")], capture_output=True,
@@ -65,3 +66,5 @@ def test_contact_independent_of_partition(tmp_path):
     assert float(p["energy"]) == pytest.approx(float(s["energy"]), rel=1e-10)
     scale = np.abs(s["grad"]).max()
     assert np.abs(s["grad"] - p["grad"]).max() <= 1e-10 * scale
+    assert np.abs(s["H"]).max() > 0
+    assert np.abs(s["H"] - p["H"]).max() <= 1e-10 * np.abs(s["H"]).max()
