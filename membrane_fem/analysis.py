@@ -5,9 +5,10 @@ Definitions (docs/analysis.md):
 - ``t_b`` (end of buckling): the first time a face is flagged for contact, i.e. two sheets come
   within ``contact.flag_distance`` of each other (``contact_flagged > 0``); the paper's "duration
   of membrane collapse prior to self-contact".
-- ``t_s`` (end of smoothing): after the peak of E_b, the first time from which the bending power
-  |dE_b/dt| (running median over ``window`` rows) stays below ``fraction`` of its largest value
-  after t_b until the end of the run. Smoothing releases the stored bending energy in spikes; in
+- ``t_s`` (end of smoothing): after the peak of E_b (which follows t_b), the first time from
+  which the bending power |dE_b/dt| (running median over ``window`` rows) stays below
+  ``fraction`` of its largest value after that peak until the end of the run (for at least
+  ``window`` rows). Smoothing releases the stored bending energy in spikes; in
   folding E_b decays slowly. None if the run ends before that.
 - the power budget's closure: max |residual| / max D over the run.
 
@@ -51,7 +52,7 @@ def buckling_time(ts: dict[str, np.ndarray]) -> float | None:
 def smoothing_end(ts: dict[str, np.ndarray], *, fraction: float = 0.05,
                   window: int = 9) -> float | None:
     """t_s: from the E_b peak after t_b on, the first time after which the running-median
-    bending power stays below ``fraction`` of its post-contact maximum (None: not reached)."""
+    bending power stays below ``fraction`` of its maximum after the peak (None: not reached)."""
     if not 0.0 < fraction < 1.0:
         raise ValueError(f"fraction must be in (0, 1), got {fraction}")
     tb = buckling_time(ts)
@@ -60,14 +61,14 @@ def smoothing_end(ts: dict[str, np.ndarray], *, fraction: float = 0.05,
     t = ts["t"]
     after = t >= tb
     power = running_median(np.abs(ts["dE_b"]), window)
-    top = power[after].max()
     start = np.flatnonzero(after)[0] + int(np.argmax(ts["E_b"][after]))
+    top = power[start:].max()
     above = np.flatnonzero(power[start:] > fraction * top)
     if len(above) == 0:
         return float(t[start])
     last = start + above[-1]
-    if last + 1 >= len(t):
-        return None  # still above at the end of the run
+    if last + window >= len(t):
+        return None  # still above at the end of the run (or only just below)
     return float(t[last + 1])
 
 
@@ -83,3 +84,64 @@ def regimes(ts: dict[str, np.ndarray], **smoothing) -> dict[str, float | None]:
     return {"t_b": tb, "t_s_end": ts_end,
             "smoothing_duration": None if tb is None or ts_end is None else ts_end - tb,
             "t_last": float(ts["t"][-1])}
+
+
+def symmetry_axis(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centroid of the nodes and the principal axis whose moment differs most from the other
+    two (the axis of a cup, a discocyte or a stomatocyte)."""
+    c = x.mean(axis=0)
+    w, v = np.linalg.eigh((x - c).T @ (x - c) / len(x))
+    gaps = [abs(w[k] - np.mean(np.delete(w, k))) for k in range(3)]
+    return c, v[:, int(np.argmax(gaps))]
+
+
+def neck_radius(x: np.ndarray, *, bin_width: float | None = None) -> dict[str, float] | None:
+    """Radius of the neck of an invaginated (cup or stomatocyte) shape from its nodes.
+
+    About the symmetry axis (:func:`symmetry_axis`), the nodes are binned by height z (bins of
+    ``bin_width``, default twice the mean nearest-node distance) and r(z) is the least distance
+    of a node to the axis in each bin. A closed end of the shape crosses the axis (r ~ 0 in its
+    end bin); an open end (the mouth of the invagination) does not. From the open end inward,
+    r(z) falls through the mouth and the neck and rises again in the inner compartment: the neck
+    radius is the first local minimum of r(z), or the mouth's r if r only falls (an open cup).
+
+    Returns:
+        None if no end is open (no invagination), else ``{"r_neck", "z_neck", "r_mouth"}`` in the
+        units of ``x`` (z measured from the centroid along the axis, toward the open end).
+    """
+    from scipy.spatial import cKDTree
+
+    x = np.asarray(x, dtype=float)
+    c, a = symmetry_axis(x)
+    z = (x - c) @ a
+    rho = np.linalg.norm((x - c) - z[:, None] * a, axis=1)
+    if bin_width is None:
+        d, _ = cKDTree(x).query(x, k=2)
+        bin_width = 2.0 * float(np.mean(d[:, 1]))
+    edges = np.arange(z.min(), z.max() + bin_width, bin_width)
+    idx = np.clip(np.digitize(z, edges) - 1, 0, len(edges) - 2)
+    nb = len(edges) - 1
+    r = np.full(nb, np.inf)
+    np.minimum.at(r, idx, rho)
+    zc = 0.5 * (edges[:-1] + edges[1:])
+    good = np.isfinite(r)
+    r, zc = r[good], zc[good]
+    closed = r < 1.5 * bin_width  # the surface crosses the axis in this bin
+    ends = []
+    if not closed[-1]:
+        ends.append((1.0, r[::-1], zc[::-1], closed[::-1]))
+    if not closed[0]:
+        ends.append((-1.0, r, zc, closed))
+    if not ends:
+        return None
+    best = None
+    for sign, rr, zz, cl in ends:
+        k = 0
+        while k + 1 < len(rr) and not cl[k + 1] and rr[k + 1] <= rr[k]:
+            k += 1
+        if k + 1 >= len(rr) or cl[k + 1]:
+            k = 0  # r only falls into a closed bottom: an open cup, its mouth is the neck
+        out = {"r_neck": float(rr[k]), "z_neck": float(sign * zz[k]), "r_mouth": float(rr[0])}
+        if best is None or out["r_neck"] < best["r_neck"]:
+            best = out
+    return best

@@ -67,10 +67,18 @@ def main(argv: list[str] | None = None) -> int:
     log.info("scene %s: Gamma = %g, %d vertices, dt = %g, %d steps, %d rank(s) -> %s",
              scene["name"], scene["gamma"], sim.mesh.topology.index_map(0).size_global,
              sim.dt, sim.nsteps, comm.size, out)
+    import signal
+
+    def _terminate(signum, frame):  # SIGTERM (a batch system's time limit, kill): as Ctrl-C
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         sim.run(out, progress=not args.no_progress)
     except RunFailure:
         return 3
+    except KeyboardInterrupt:
+        return 130
     return 0
 
 

@@ -259,11 +259,31 @@ class Simulation:
         except SolveError as e:
             raise RunFailure(step, t, str(e)) from e
 
+    def richardson_at_start(self, step: int, t: float, dt: float) -> None:
+        """``time.scheme = "extrapolated"``: the first half-step solve at X^n, and the
+        Richardson-extrapolated velocity v_R = 2 v(X^n; dt/2) - v(X^n; dt) for the row.
+
+        v_R is the instantaneous Onsager velocity at X^n to O(dt^2) (each linearly implicit solve
+        differs from it at O(dt)), so the power budget written for the step (D, dE_b, ... at X^n
+        along v_R) closes to O(dt^2); the tension and the applied load are combined alike.
+        """
+        s = self.solver
+        ve, le = s.v.x.array.copy(), s.lam.x.array.copy()
+        fe, has_load = s.load.x.array.copy(), s.has_load
+        self._solve(step, t, 0.5 * dt, self.contact_load())
+        self._v_half = s.v.x.array.copy()
+        self._v_euler = ve
+        s.v.x.array[:] = 2.0 * self._v_half - ve
+        s.lam.x.array[:] = 2.0 * s.lam.x.array - le
+        if has_load:
+            s.load.x.array[:] = 2.0 * s.load.x.array - fe
+
     def advance(self, step: int, t: float, dt: float) -> None:
         """Step 5: X^{n+1} from X^n and the step's solve (``solver.v`` at X^n with ``dt``).
 
         ``time.scheme = "euler"``: X^{n+1} = X^n + dt v^n. ``"extrapolated"``: two half steps
-        (each with its own contact load and solve) and Richardson extrapolation,
+        (the first from the solve of :meth:`richardson_at_start`, the second with its own
+        contact load and solve at X_{1/2}) and Richardson extrapolation,
         X^{n+1} = 2 X_{1/2,1/2} - X_{euler}, second order in dt; if the extrapolated shape
         would invert an element, the two-half-step shape is kept instead.
         """
@@ -271,13 +291,16 @@ class Simulation:
             self.solver.move(dt)
             return
         x = self.mesh.geometry.x
+        v = self.solver.v.x.array
         x0 = x.copy()
+        v[:] = self._v_euler
         self.solver.move(dt)
         x_euler = x.copy()
         x[:] = x0
-        for _ in range(2):
-            self._solve(step, t, 0.5 * dt, self.contact_load())
-            self.solver.move(0.5 * dt)
+        v[:] = self._v_half
+        self.solver.move(0.5 * dt)
+        self._solve(step, t, 0.5 * dt, self.contact_load())
+        self.solver.move(0.5 * dt)
         x_half = x.copy()
         x[:] = 2.0 * x_half - x_euler
         if self.inversion.count():
@@ -390,12 +413,15 @@ class Simulation:
         t_wall = time.perf_counter()
         last_frame = -1
         resumed_step = step if ck is not None else -1
+        last_checkpoint = {"step": step, "t": t} if ck is not None else None
         tol = 1e-9 * self.dt
         try:
             while True:
                 final = self.t_end - t <= tol
                 dt_trial = dt if final else min(dt, self.t_end - t)
                 dt = self.solve_step(step, t, dt_trial)
+                if self.scene["time.scheme"] == "extrapolated":
+                    self.richardson_at_start(step, t, dt)
                 row = self.observe(step, t, dt)
                 bad = [k for k, v in row.items() if not math.isfinite(v)]
                 if bad:
@@ -415,6 +441,7 @@ class Simulation:
                         "solves": self.solves, "max_intersections": self.max_intersections,
                         "rows": writer.nrows, "frames": writer.nframes, "segment": segment,
                         "order": geometry_order(self.mesh)})
+                    last_checkpoint = {"step": step, "t": t}
                 bar.update(t, row)
                 if final:
                     break
@@ -456,6 +483,19 @@ class Simulation:
             if writer:
                 writer.status("failed", step=e.step, t=e.t, cause=e.cause,
                               last_good_t=t, rows=writer.nrows)
+                writer.close()
+            if shapes:
+                shapes.close()
+            raise
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM (cli): the state may be mid-update, so
+            bar.close()            # nothing new is written; the last checkpoint stands
+            ck_step = last_checkpoint["step"] if last_checkpoint else None
+            log.error("run interrupted at step %d (t = %.6g); resume from the checkpoint of "
+                      "step %s with --resume %s", step, t, ck_step, out)
+            if writer:
+                writer.status("interrupted", step=step, t=t, checkpoint_step=ck_step,
+                              checkpoint_t=last_checkpoint["t"] if last_checkpoint else None,
+                              rows=writer.nrows)
                 writer.close()
             if shapes:
                 shapes.close()

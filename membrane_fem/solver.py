@@ -99,7 +99,7 @@ class StepRates:
     dEb: float
     dEp: float
     dEc: float
-    area_power: float = 0.0  # s int lambda: the tension's work on the area-drift feedback
+    area_power: float = 0.0  # int lambda div_G v (= s int lambda): work on the area feedback
 
     @property
     def residual(self) -> float:
@@ -189,6 +189,9 @@ class MembraneSolver:
         self.Eb_form = fem.form(fb.bending_energy(self.kappa, self.kappa_b, dx))
         self.area_form = fem.form(fg.area(dx))
         self.tension_form = fem.form(self.lam * dx)
+        #: int lambda div_G v: the tension's work on the computed velocity (s int lambda when
+        #: div_G v = s holds; also right for a combination of solves, e.g. Richardson)
+        self.tension_work_form = fem.form(fi.incompressibility(self.lam, self.v, dx))
         self.vol_form = fem.form(fg.volume(mesh, dx))
         self.div_form = fem.form(ufl.div(vv) ** 2 * dx)
 
@@ -434,8 +437,7 @@ class MembraneSolver:
             own = self.V.dofmap.index_map.size_local
             local = float(np.dot(self.load.x.array[: 3 * own], self.v.x.array[: 3 * own]))
             dEc = -self.comm.allreduce(local, op=MPI.SUM)
-        s = float(self.area_source.value)
-        area_power = s * self.scalar(self.tension_form) if s else 0.0
+        area_power = self.scalar(self.tension_work_form)
         return StepRates(D=self.scalar(self.D_form), dEb=self.scalar(self.dEb_form),
                          dEp=self.scalar(self.dEp_form), dEc=dEc, area_power=area_power)
 

@@ -45,3 +45,47 @@ def test_reads_a_run_folder(tmp_path):
     (tmp_path / "timeseries.csv").write_text("step,t,E_b\n0,0.0,1.5\n1,0.1,2.5\n")
     ts = analysis.read_timeseries(tmp_path)
     assert list(ts) == ["step", "t", "E_b"] and ts["E_b"][1] == 2.5
+
+
+def _revolve(profile: np.ndarray, n_phi: int = 120) -> np.ndarray:
+    """Points of the surface of revolution about z of a (rho, z) profile, tilted."""
+    phi = np.linspace(0.0, 2 * np.pi, n_phi, endpoint=False)
+    rho, z = profile[:, :1], profile[:, 1:]
+    pts = np.stack([rho * np.cos(phi), rho * np.sin(phi), z + 0.0 * phi],
+                   axis=-1).reshape(-1, 3)
+    q, _ = np.linalg.qr(np.random.default_rng(1).normal(size=(3, 3)))
+    return pts @ q.T + [0.3, -0.2, 0.1]
+
+
+def _stomatocyte(rn=0.1, rt=0.1, zc=0.8, zi=0.2, m=400):
+    """Outer sphere, toroidal neck (least radius rn) and inner sphere, as a profile."""
+    R1 = np.hypot(rn + rt, zc + rt)
+    t1 = np.linspace(np.arctan2(rn + rt, zc + rt), np.pi, m)
+    outer = np.column_stack([R1 * np.sin(t1), R1 * np.cos(t1)])
+    f = np.linspace(-np.pi / 2, np.pi / 2, m // 4)
+    neck = np.column_stack([rn + rt - rt * np.cos(f), zc + rt * np.sin(f)])
+    R2 = np.hypot(rn + rt, zc - rt - zi)
+    t2 = np.linspace(np.arctan2(rn + rt, zc - rt - zi), np.pi, m)
+    inner = np.column_stack([R2 * np.sin(t2), zi + R2 * np.cos(t2)])
+    return np.vstack([outer, neck, inner])
+
+
+@pytest.mark.parametrize("rn", [0.05, 0.1, 0.2])
+def test_neck_radius_of_a_stomatocyte(rn):
+    x = _revolve(_stomatocyte(rn=rn))
+    out = analysis.neck_radius(x, bin_width=0.01)
+    assert out["r_neck"] == pytest.approx(rn, abs=0.01)
+    assert out["r_mouth"] > out["r_neck"]
+
+
+def test_no_neck_on_closed_shapes_and_the_mouth_of_an_open_cup():
+    t = np.linspace(0, np.pi, 300)
+    sphere = _revolve(np.column_stack([np.sin(t), np.cos(t)]))
+    assert analysis.neck_radius(sphere, bin_width=0.01) is None
+    # a cup: outer and inner spherical caps joined by a rim, mouth radius ~0.6
+    tt = np.linspace(np.arcsin(0.6), np.pi, 300)
+    cup = np.vstack([np.column_stack([np.sin(tt), np.cos(tt)]),
+                     np.column_stack([0.8 * np.sin(tt), 0.8 * np.cos(tt) + 0.1])])
+    out = analysis.neck_radius(_revolve(cup), bin_width=0.01)
+    assert out is not None and out["r_neck"] == pytest.approx(out["r_mouth"])
+    assert 0.4 < out["r_neck"] < 0.65

@@ -18,7 +18,7 @@ ARGS = ["growth", "--set", "mesh.vertices=412", "--set", "time.dt=0.001",
         "--set", "time.t_end=0.04", "--set", "output.every=5", "--no-progress"]
 
 
-def _killed_run(out, after_rows: int):
+def _killed_run(out, after_rows: int, sig=signal.SIGKILL):
     env = dict(os.environ, PYTHONWARNINGS="ignore")
     proc = subprocess.Popen([sys.executable, "-m", "membrane_fem.cli", "run", *ARGS,
                              "--out", str(out)], stdout=subprocess.DEVNULL,
@@ -29,9 +29,10 @@ def _killed_run(out, after_rows: int):
         if series.exists() and len(series.read_text().splitlines()) > after_rows:
             break
         time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    proc.send_signal(sig)
+    code = proc.wait()
     assert (out / "checkpoint.npz").exists()
+    return code
 
 
 def _compare(a, b, tol):
@@ -67,6 +68,22 @@ def test_sigkill_then_resume_matches_uninterrupted(tmp_path, reference):
     steps = [int(line.split(",")[1]) for line in frames]
     assert steps == sorted(set(steps)) == list(range(0, 41, 5))  # no duplicate, none lost
     assert (out / "shapes.r1.bp").is_dir() and (out / "shapes.bp").is_dir()
+
+
+def test_sigterm_records_the_checkpoint_and_resumes(tmp_path, reference):
+    """SIGTERM (a batch system's time limit): exit code 130, status.json says interrupted and
+    which checkpoint to resume from, and the resumed series equals the uninterrupted one."""
+    import json
+
+    rows, _ = reference
+    out = tmp_path / "term"
+    assert _killed_run(out, after_rows=12, sig=signal.SIGTERM) == 130
+    status = json.loads((out / "status.json").read_text())
+    assert status["status"] == "interrupted" and status["checkpoint_step"] % 5 == 0
+    assert status["checkpoint_step"] <= status["step"]
+    r = _cli("run", "--resume", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    _compare(rows, _rows(out / "timeseries.csv"), 1e-10)
 
 
 @pytest.mark.skipif(_mpiexec() is None, reason="no mpiexec")
