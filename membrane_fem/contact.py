@@ -382,7 +382,7 @@ class TangentPointContact:
             seconds=time.perf_counter() - tick)
 
     # ---------------------------------------------------------------- linearisation
-    def stiffness(self, rel_cut: float = 1e-4,
+    def stiffness(self, rel_cut: float = 1e-2,
                   positive: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """This rank's share of the contact stiffness at the last :meth:`evaluate`, as COO.
 

@@ -239,7 +239,7 @@ def resolve(scene: dict[str, Any]) -> dict[str, Any]:
         if abs(m) > l:
             raise SceneError(f"initial.m must satisfy |m| <= l, got l = {l}, m = {m}")
     if scene["solver.quadrature_degree"] == 0:
-        scene["solver.quadrature_degree"] = 6 if scene["mesh.order"] == 2 else 4
+        scene["solver.quadrature_degree"] = 4  # measured: as accurate as 6 (docs)
     if scene["contact.enabled"]:
         if scene["contact.xi"] == 0 and g == 0:
             raise SceneError("contact.enabled with gamma = 0: there is no pressure to set xi from "

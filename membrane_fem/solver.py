@@ -125,7 +125,7 @@ class MembraneSolver:
     """
 
     def __init__(self, mesh, *, gamma: float, dt: float, curvature_degree: int = 2,
-                 implicit: bool = True, quadrature_degree: int = 6, kappa_b: float = 1.0,
+                 implicit: bool = True, quadrature_degree: int = 4, kappa_b: float = 1.0,
                  mu: float = 1.0, lagged: bool = False, refactor_iterations: int = 8) -> None:
         self.mesh = mesh
         self.comm = mesh.comm
@@ -248,6 +248,7 @@ class MembraneSolver:
         self.Aaug.setSizes(((nloc + extra, self.N + 6), (nloc + extra, self.N + 6)))
         self.Aaug.setType(PETSc.Mat.Type.AIJ)
         self.Aaug.setPreallocationCOO(np.concatenate(coo_r), np.concatenate(coo_c))
+        self._coo_values = np.zeros(sum(len(r) for r in coo_r), dtype=PETSc.ScalarType)
         self.xaug, self.baug = self.Aaug.createVecs()
         self.ksp = _ksp(comm, self.Aaug, STOKES_PREFIX,
                         LAGGED_DEFAULTS if self.lagged else LU_DEFAULTS)
@@ -337,13 +338,17 @@ class MembraneSolver:
         _, _, av = self.A.getValuesCSR()
         cols = self._rigid_columns()
         border = np.stack(cols, axis=1).ravel()  # row-major: (velocity row, mode)
-        parts = [av, border]
         last = self.comm.size - 1
         gathered = [self.comm.gather(c, root=last) for c in cols]
+        # one preallocated value buffer in COO order (no concatenation copies of the nnz)
+        vals = self._coo_values
+        na, nb = len(av), len(border)
+        vals[:na] = av
+        vals[na:na + nb] = border
         if self.comm.rank == last:
-            parts.append(np.concatenate([np.concatenate(g) for g in gathered]))
-            parts.append(np.zeros(6))
-        self.Aaug.setValuesCOO(np.concatenate(parts).astype(PETSc.ScalarType))
+            vals[na + nb:len(vals) - 6] = np.concatenate([np.concatenate(g) for g in gathered])
+            vals[len(vals) - 6:] = 0.0
+        self.Aaug.setValuesCOO(vals)
         self.Aaug.assemble()
         nloc = self.b.getLocalSize()
         barr = self.baug.getArray()
