@@ -121,7 +121,8 @@ class MembraneSolver:
         lagged: Reuse the LU factorisation of an earlier step as the preconditioner of a GMRES
             solve, refactorising when the iteration count exceeds ``refactor_iterations`` (or a
             solve fails to converge). False: fresh LU every step (direct solve).
-        refactor_iterations: GMRES iterations above which the next step refactorises.
+        refactor_iterations: GMRES iterations above which the next step refactorises (once the
+            Krylov time spent since the last factorisation exceeds half of its cost).
     """
 
     def __init__(self, mesh, *, gamma: float, dt: float, curvature_degree: int = 2,
@@ -135,6 +136,7 @@ class MembraneSolver:
         self.lagged = bool(lagged)
         self.refactor_iterations = int(refactor_iterations)
         self._factor_due = True
+        self._factor_seconds = self._krylov_seconds = 0.0
         #: Counts: factorisations, Krylov iterations, solves.
         self.stats: dict[str, int] = defaultdict(int)
         order = geometry_order(mesh)
@@ -400,9 +402,11 @@ class MembraneSolver:
         pc.setReusePreconditioner(False)
         pc.setUp()
         pc.setReusePreconditioner(self.lagged)
-        self.timings["factor"] += time.perf_counter() - tick
+        self._factor_seconds = time.perf_counter() - tick
+        self.timings["factor"] += self._factor_seconds
         self.stats["factorisations"] += 1
         self._factor_due = False
+        self._krylov_seconds = 0.0
 
     def _factor_and_solve(self, op: PETSc.Mat) -> None:
         """Direct LU solve, or the lagged-LU GMRES solve with refactorisation on demand.
@@ -423,12 +427,18 @@ class MembraneSolver:
             self._factor(op)  # the old factorisation no longer preconditions well: refactor
             tick = time.perf_counter()
             self.ksp.solve(self.baug, self.xaug)
-        self.timings["solve"] += time.perf_counter() - tick
+        seconds = time.perf_counter() - tick
+        self.timings["solve"] += seconds
         _check(self.ksp, "Stokes (saddle point)")
         its = self.ksp.getIterationNumber()
         self.stats["iterations"] += its
         self.stats["solves"] += 1
-        if self.lagged and its > self.refactor_iterations:
+        self._krylov_seconds += seconds
+        # refactor once the iterations grow and the Krylov time spent on the held factorisation
+        # exceeds half of what it cost (an expensive factorisation, e.g. of A + dt H with
+        # contact, is kept longer than a cheap one)
+        if (self.lagged and its > self.refactor_iterations
+                and self._krylov_seconds > 0.5 * self._factor_seconds):
             self._factor_due = True
 
     # -- diagnostics ----------------------------------------------------------------------

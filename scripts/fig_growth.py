@@ -1,0 +1,99 @@
+"""Growth rates from noise against linear theory (the paper's Fig. 2), from a Gamma sweep.
+
+Presets (each Gamma one run of the growth scene from white noise, spectrum columns S_l, the
+paper's dt = 0.0012 / Gamma^2 with the second-order extrapolated scheme, t_end = 0.06 / Gamma^2,
+about five e-foldings of the dominant mode):
+
+    ./mf python scripts/fig_growth.py --preset quick   # 800 vertices, l <= 10 (minutes)
+    ./mf python scripts/fig_growth.py --preset full    # 12208 vertices, l <= 16 (hours)
+
+Runs go to results/growth_<preset>/gamma_<G> (resumable, scripts/sweep.py); the figure to
+docs/figures/growth_rates_<preset>.png and the table to docs/benchmarks/growth_rates_<preset>.json:
+for every Gamma the simulated sigma_l (half the slope of log S_l over the automatic linear window)
+of each unstable l with its error against sigma_l = l(l+1)/4 (8 pi Gamma - l(l+1)/2), and the
+dominant mode. ``--collect`` skips the runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from membrane_fem import spectral
+
+ROOT = Path(__file__).resolve().parents[1]
+GAMMAS = "0.5,1,1.5,2,3"
+PRESETS = {"quick": {"vertices": 800, "lmax": 10}, "full": {"vertices": 12208, "lmax": 16}}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--preset", choices=sorted(PRESETS), default="quick")
+    ap.add_argument("--gammas", default=GAMMAS)
+    ap.add_argument("--ranks", type=int, default=1)
+    ap.add_argument("--collect", action="store_true", help="only collect existing runs")
+    args = ap.parse_args()
+    p = PRESETS[args.preset]
+    out = ROOT / "results" / f"growth_{args.preset}"
+    sweep = [sys.executable, str(ROOT / "scripts" / "sweep.py")]
+    if not args.collect:
+        sets = [f"mesh.vertices={p['vertices']}", f"analysis.spectrum_lmax={p['lmax']}",
+                "time.scheme=extrapolated", "initial.amplitude=1e-4", "output.every=1000"]
+        cmd = [*sweep, "run", "growth", "--gammas", args.gammas, "--out", str(out),
+               "--ranks", str(args.ranks), "--t-end-scale", "0.06"]
+        for s in sets:
+            cmd += ["--set", s]
+        if subprocess.run(cmd).returncode:
+            print("some runs failed; collecting the others", file=sys.stderr)
+    table = ROOT / "docs" / "benchmarks" / f"growth_rates_{args.preset}.json"
+    subprocess.run([*sweep, "collect", str(out), "--json", str(table)], check=True,
+                   stdout=subprocess.DEVNULL)
+    data = json.loads(table.read_text())
+    summary = []
+    for run in data["runs"]:
+        rates = run.get("growth_rates", {})
+        unstable = {int(l): r for l, r in rates.items() if r["theory"] > 0}
+        if not unstable:
+            continue
+        dom = max(unstable, key=lambda l: unstable[l]["theory"])
+        summary.append({"gamma": run["gamma"], "dominant_l": dom,
+                        "dominant_rel_error": unstable[dom]["rel_error"],
+                        "max_other_rel_error": max([abs(r["rel_error"]) for l, r in
+                                                    unstable.items() if l != dom], default=None)})
+    data["summary"] = summary
+    table.write_text(json.dumps(data, indent=2) + "\n")
+    print(json.dumps(summary, indent=1))
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.2, 4.0))
+    G = np.linspace(0.0, max(float(g) for g in args.gammas.split(",")) * 1.1, 200)
+    for l in range(2, p["lmax"] + 1):
+        ax.plot(G, spectral.growth_rate_theory(l, G), color=plt.cm.viridis(l / p["lmax"]),
+                lw=0.9, label=f"$\\ell={l}$" if l <= 8 else None)
+    env = np.max([spectral.growth_rate_theory(l, G) for l in range(2, p["lmax"] + 1)], axis=0)
+    ax.fill_between(G, 0.97 * env, env, color="0.8", label="dominant mode")
+    for run in data["runs"]:
+        for l, r in run.get("growth_rates", {}).items():
+            if r["theory"] > 0:
+                ax.plot(run["gamma"], r["sigma"], "o", ms=3.5,
+                        color=plt.cm.viridis(int(l) / p["lmax"]), mec="k", mew=0.4)
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel(r"$\Gamma$")
+    ax.set_ylabel(r"$\sigma_\ell\, t_c$")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(ROOT / "docs" / "figures" / f"growth_rates_{args.preset}.png", dpi=130)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
