@@ -178,10 +178,23 @@ def test_run_scene_columns_and_csv(tmp_path):
 
 
 def test_relaxation_rate_l2_gamma0():
-    """Gamma = 0, l = 2 decays at sigma = -4.5 (theory): measured -4.51 on 412 vertices
-    (dt = 1e-4, t in [0.001, 0.004], +-1e-3 pair, docs/ddg.md); held to 2%."""
+    """Gamma = 0, l = 2 decays at sigma = -4.5 (theory): measured -4.533 (+0.7%) on 412 vertices
+    (dt = 1e-4, t in [0.001, 0.004], +-1e-3 pair, docs/ddg.md); held to 2%. (A single run
+    with eps = 1e-3, without the pair, gives -7.8 on this window: the sphere's own relaxation.)"""
     theory = float(growth_rate_theory(2, 0.0))
     rate, info = ddg.linear_mode_rate(2, 412, 1e-4, 0.004, skip=0.001)
     assert abs(rate / theory - 1) < 0.02, (rate, theory)
     assert info["max_residual_over_D"] < 1e-9
     assert abs(info["final_area_drift"]) < 1e-4
+
+
+def test_l4_face_tension_locks_vertex_tension_does_not():
+    """Known limitation, measured (docs/ddg.md): with one tension per face (P1/P0, 2n
+    constraints on 3n velocities) l = 4 decays ~37% too slowly on 412 and 800 vertices (22% on
+    1600); the dual-area vertex tension (tension="vertex") gives -48.6 (-2.8%) on 412 vertices.
+    If the first assertion starts failing, the locking has been cured: update docs/ddg.md."""
+    theory = float(growth_rate_theory(4, 0.0))
+    face, _ = ddg.linear_mode_rate(4, 412, 1e-4, 0.0015, skip=0.0003)
+    vertex, _ = ddg.linear_mode_rate(4, 412, 5e-5, 0.0015, skip=0.0003, tension="vertex")
+    assert -0.45 < face / theory - 1 < -0.25, face
+    assert abs(vertex / theory - 1) < 0.05, vertex
