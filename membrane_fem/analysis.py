@@ -106,7 +106,7 @@ def neck_radius(x: np.ndarray, *, bin_width: float | None = None) -> dict[str, f
     radius is the first local minimum of r(z), or the mouth's r if r only falls (an open cup).
 
     Returns:
-        None if no end is open (no invagination), else ``{"r_neck", "z_neck", "r_mouth"}`` in the
+        None unless exactly one end is open (a sphere has none, a discocyte two), else ``{"r_neck", "z_neck", "r_mouth"}`` in the
         units of ``x`` (z measured from the centroid along the axis, toward the open end).
     """
     from scipy.spatial import cKDTree
@@ -132,7 +132,7 @@ def neck_radius(x: np.ndarray, *, bin_width: float | None = None) -> dict[str, f
         ends.append((1.0, r[::-1], zc[::-1], closed[::-1]))
     if not closed[0]:
         ends.append((-1.0, r, zc, closed))
-    if not ends:
+    if len(ends) != 1:  # both ends closed (sphere) or both open (discocyte, ring): no mouth
         return None
     best = None
     for sign, rr, zz, cl in ends:

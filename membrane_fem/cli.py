@@ -69,10 +69,15 @@ def main(argv: list[str] | None = None) -> int:
              sim.dt, sim.nsteps, comm.size, out)
     import signal
 
-    def _terminate(signum, frame):  # SIGTERM (a batch system's time limit, kill): as Ctrl-C
-        raise KeyboardInterrupt(f"signal {signum}")
+    from membrane_fem.run import STOP_REQUESTED, request_stop
+
+    def _terminate(signum, frame):  # SIGTERM (a batch system's limit) or Ctrl-C: stop after
+        if STOP_REQUESTED["signal"] is not None:  # this step; a second signal stops at once
+            raise KeyboardInterrupt(f"signal {signum}")
+        request_stop(signum)
 
     signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGINT, _terminate)
     try:
         sim.run(out, progress=not args.no_progress)
     except RunFailure:

@@ -53,6 +53,15 @@ AREA_FEEDBACK_DEADBAND = 1e-6
 
 log = get_logger()
 
+#: Set by a signal handler (membrane_fem.cli: SIGTERM, SIGINT); the time loop checks it once per
+#: step on all ranks together, writes a checkpoint of the step just completed and stops.
+STOP_REQUESTED: dict[str, int | None] = {"signal": None}
+
+
+def request_stop(signum: int) -> None:
+    """Ask the running time loop to stop cleanly after the current step."""
+    STOP_REQUESTED["signal"] = signum
+
 
 class RunFailure(RuntimeError):
     """A run stopped by a failed solve, non-finite values or an inverted element."""
@@ -219,7 +228,7 @@ class Simulation:
         shorter ``dt`` (the linearly implicit bending term depends on ``dt``). The run stops
         below ``time.dt_min``.
         """
-        load = self.contact_load()
+        load = self._step_load = self.contact_load()
         max_move, dt_min = self.scene["time.max_move"], self.scene["time.dt_min"]
         for _ in range(20):
             self._solve(step, t, dt, load)
@@ -270,7 +279,7 @@ class Simulation:
         s = self.solver
         ve, le = s.v.x.array.copy(), s.lam.x.array.copy()
         fe, has_load = s.load.x.array.copy(), s.has_load
-        self._solve(step, t, 0.5 * dt, self.contact_load())
+        self._solve(step, t, 0.5 * dt, self._step_load)  # the contact load of X^n, again
         self._v_half = s.v.x.array.copy()
         self._v_euler = ve
         s.v.x.array[:] = 2.0 * self._v_half - ve
@@ -306,6 +315,11 @@ class Simulation:
         if self.inversion.count():
             x[:] = x_half
             self.extrapolation_rejected += 1
+            ninv = self.inversion.count()
+            if ninv:
+                x[:] = x0
+                raise RunFailure(step + 1, t + dt, f"{ninv} inverted element(s) after the two "
+                                                   "half steps; try a smaller time.dt")
 
     def _trial_inversions(self, dt: float) -> int:
         """Inverted elements after a trial update X + dt v (the positions are restored)."""
@@ -435,7 +449,8 @@ class Simulation:
                     shapes.write(t)
                     last_frame = step
                     surface = self.frame(writer, step, t, segment)
-                if writer and frame_step and self.scene["output.checkpoints"]:
+                stop = self.comm.allreduce(STOP_REQUESTED["signal"] is not None, op=MPI.LOR)
+                if writer and (frame_step or stop) and self.scene["output.checkpoints"]:
                     checkpoint.write(out, self.mesh, surface=surface, state={
                         "step": step, "t": t, "dt_trial": dt_trial, "area0": self.area0,
                         "solves": self.solves, "max_intersections": self.max_intersections,
@@ -443,6 +458,8 @@ class Simulation:
                         "order": geometry_order(self.mesh)})
                     last_checkpoint = {"step": step, "t": t}
                 bar.update(t, row)
+                if stop:  # every rank here together, X^n and its row complete
+                    raise KeyboardInterrupt(f"signal {STOP_REQUESTED['signal']}")
                 if final:
                     break
                 if step + 1 > self.scene["time.max_steps"]:
@@ -487,9 +504,9 @@ class Simulation:
             if shapes:
                 shapes.close()
             raise
-        except KeyboardInterrupt:  # Ctrl-C or SIGTERM (cli): the state may be mid-update, so
-            bar.close()            # nothing new is written; the last checkpoint stands
-            ck_step = last_checkpoint["step"] if last_checkpoint else None
+        except KeyboardInterrupt:  # SIGTERM/SIGINT via request_stop: a checkpoint of this
+            bar.close()            # very step was just written (a bare Ctrl-C elsewhere: the
+            ck_step = last_checkpoint["step"] if last_checkpoint else None  # last one stands)
             log.error("run interrupted at step %d (t = %.6g); resume from the checkpoint of "
                       "step %s with --resume %s", step, t, ck_step, out)
             if writer:

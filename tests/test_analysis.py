@@ -82,6 +82,9 @@ def test_no_neck_on_closed_shapes_and_the_mouth_of_an_open_cup():
     t = np.linspace(0, np.pi, 300)
     sphere = _revolve(np.column_stack([np.sin(t), np.cos(t)]))
     assert analysis.neck_radius(sphere, bin_width=0.01) is None
+    f = np.linspace(0, 2 * np.pi, 300, endpoint=False)  # a ring: both ends open, no mouth
+    ring = _revolve(np.column_stack([1.0 + 0.3 * np.cos(f), 0.3 * np.sin(f)]))
+    assert analysis.neck_radius(ring, bin_width=0.01) is None
     # a cup: outer and inner spherical caps joined by a rim, mouth radius ~0.6
     tt = np.linspace(np.arcsin(0.6), np.pi, 300)
     cup = np.vstack([np.column_stack([np.sin(tt), np.cos(tt)]),

@@ -71,16 +71,17 @@ def test_sigkill_then_resume_matches_uninterrupted(tmp_path, reference):
 
 
 def test_sigterm_records_the_checkpoint_and_resumes(tmp_path, reference):
-    """SIGTERM (a batch system's time limit): exit code 130, status.json says interrupted and
-    which checkpoint to resume from, and the resumed series equals the uninterrupted one."""
+    """SIGTERM (a batch system's time limit): the run stops after the current step with a
+    checkpoint of it, exit code 130, status.json says interrupted and from which step, and the
+    resumed series equals the uninterrupted one."""
     import json
 
     rows, _ = reference
     out = tmp_path / "term"
     assert _killed_run(out, after_rows=12, sig=signal.SIGTERM) == 130
     status = json.loads((out / "status.json").read_text())
-    assert status["status"] == "interrupted" and status["checkpoint_step"] % 5 == 0
-    assert status["checkpoint_step"] <= status["step"]
+    # the loop stops after the step it is in, with a checkpoint of that very step
+    assert status["status"] == "interrupted" and status["checkpoint_step"] == status["step"]
     r = _cli("run", "--resume", str(out), "--no-progress")
     assert r.returncode == 0, r.stderr
     _compare(rows, _rows(out / "timeseries.csv"), 1e-10)
