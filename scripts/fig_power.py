@@ -3,7 +3,8 @@
 Plotted: the viscous dissipation D, dE_b/dt, the pressure power -dE_p/dt, the contact power
 -dE_c/dt and the residual D + dE_b + dE_p + dE_c - area_power (units kappa_b / t_c). The balance
 reads D + dE_b = -dE_p - dE_c. Regime boundaries t_b, t_s from membrane_fem.analysis
-(docs/analysis.md); a regime the run has not reached is left out.
+(docs/analysis.md); a regime the run has not reached is left out. The buckling panel starts at
+the least D before t_b (after the fast relaxation of the initial noise's high degrees).
 
 Usage: ./mf python scripts/fig_power.py RUN [--out FILE.png] [--json FILE.json]
 """
@@ -33,13 +34,21 @@ def main() -> None:
     ts = analysis.read_timeseries(args.run)
     reg = analysis.regimes(ts)
     t = ts["t"]
-    edges = [0.0] + [x for x in (reg["t_b"], reg["t_s_end"]) if x is not None] + [t[-1]]
+    # the buckling panel starts where D is least before t_b: the relaxation of the initial
+    # noise's high degrees (a fast transient with D ~ 1e5) is over there
+    t0 = 0.0
+    if reg["t_b"] is not None:
+        pre = np.flatnonzero(t < reg["t_b"])
+        if len(pre):
+            t0 = float(t[pre[np.argmin(ts["D"][pre])]])
+    summary_t0 = t0
+    edges = [t0] + [x for x in (reg["t_b"], reg["t_s_end"]) if x is not None] + [t[-1]]
     names = ["buckling", "smoothing", "folding"][: len(edges) - 1]
     fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6), squeeze=False)
     curves = [("D", ts["D"], "C0"), (r"$\dot E_b$", ts["dE_b"], "C1"),
               (r"$-\dot E_p$", -ts["dE_p"], "C2"), (r"$-\dot E_c$", -ts.get("dE_c", 0 * t), "C3"),
               ("residual", ts["residual"], "C4")]
-    summary = {"run": str(args.run), **reg, "panels": {}}
+    summary = {"run": str(args.run), **reg, "t_start_buckling_panel": summary_t0, "panels": {}}
     for ax, name, a, b in zip(axes[0], names, edges[:-1], edges[1:]):
         sel = (t >= a) & (t <= b)
         for label, y, color in curves:
@@ -60,6 +69,9 @@ def main() -> None:
     fig.savefig(out, dpi=130)
     print(out)
     summary["closure_max_abs_residual_over_max_D"] = analysis.budget_closure(ts)
+    after = t >= summary_t0
+    summary["closure_after_initial_transient"] = float(np.abs(ts["residual"][after]).max()
+                                                      / np.abs(ts["D"][after]).max())
     text = json.dumps(summary, indent=2)
     if args.json:
         args.json.write_text(text + "\n")
