@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 SCRIPT = str(Path(__file__).resolve().parents[1] / "scripts" / "sweep.py")
 SETS = ["--set", "mesh.vertices=412", "--set", "output.shapes=false", "--set",
         "analysis.spectrum_lmax=4", "--set", "initial.amplitude=1e-3"]
@@ -15,6 +17,7 @@ def _sweep(*args):
                           timeout=600)
 
 
+@pytest.mark.slow
 def test_sweep_runs_skips_and_collects(tmp_path):
     out = tmp_path / "sweep"
     r = _sweep("run", "growth", "--gammas", "1,2", "--out", str(out), "--t-end-scale", "0.006",
