@@ -452,7 +452,9 @@ class MembraneSolver:
             own = self.V.dofmap.index_map.size_local
             local = float(np.dot(self.load.x.array[: 3 * own], self.v.x.array[: 3 * own]))
             dEc = -self.comm.allreduce(local, op=MPI.SUM)
-        area_power = self.scalar(self.tension_work_form)
+        # exactly 0 while the feedback is off (div_G v = 0 then holds to round-off only)
+        s = float(self.area_source.value)
+        area_power = self.scalar(self.tension_work_form) if s else 0.0
         return StepRates(D=self.scalar(self.D_form), dEb=self.scalar(self.dEb_form),
                          dEp=self.scalar(self.dEp_form), dEc=dEc, area_power=area_power)
 
