@@ -20,12 +20,19 @@ def _frames(path):
                 for r in csv.DictReader(f)]
 
 
-def test_collapse_with_and_without_contact(tmp_path):
-    """412 vertices to t = 0.07: contact engages (faces flagged, E_c > 0) and no written frame
-    intersects itself; the same run without contact passes through itself."""
-    on, off = tmp_path / "on", tmp_path / "off"
+@pytest.fixture(scope="module")
+def contact_run(tmp_path_factory):
+    """The 412-vertex collapse to t = 0.07 with (explicit) contact."""
+    on = tmp_path_factory.mktemp("contact") / "on"
     r = _cli("run", "collapse", "--out", str(on), *SMALL)
     assert r.returncode == 0, r.stderr
+    return on
+
+
+def test_collapse_with_and_without_contact(tmp_path, contact_run):
+    """412 vertices to t = 0.07: contact engages (faces flagged, E_c > 0) and no written frame
+    intersects itself; the same run without contact passes through itself."""
+    on, off = contact_run, tmp_path / "off"
     rows = _rows(on / "timeseries.csv")
     flagged = [row for row in rows if row["contact_flagged"] > 0]
     assert flagged and flagged[0]["t"] < 0.06
@@ -45,16 +52,15 @@ def test_collapse_with_and_without_contact(tmp_path):
     assert max(f["self_intersections"] for f in _frames(off)) > 0
 
 
-def test_implicit_contact_same_before_contact_and_holds_after(tmp_path):
+def test_implicit_contact_same_before_contact_and_holds_after(tmp_path, contact_run):
     """contact.implicit: identical to the explicit load until facing sheets appear (no stiffness
     is added to an uncontacted shape), then through first contact without self-intersection."""
-    exp, imp = tmp_path / "exp", tmp_path / "imp"
+    imp = tmp_path / "imp"
     short = [a if a != "time.t_end=0.07" else "time.t_end=0.05" for a in SMALL]
-    for out, flag in ((exp, "false"), (imp, "true")):
-        r = _cli("run", "collapse", "--out", str(out), *short, "--set",
-                 f"contact.implicit={flag}")
-        assert r.returncode == 0, r.stderr
-    a, b = _rows(exp / "timeseries.csv"), _rows(imp / "timeseries.csv")
+    r = _cli("run", "collapse", "--out", str(imp), *short, "--set", "contact.implicit=true")
+    assert r.returncode == 0, r.stderr
+    a = [row for row in _rows(contact_run / "timeseries.csv") if row["t"] <= 0.05 + 1e-12]
+    b = _rows(imp / "timeseries.csv")
     first = next(i for i, row in enumerate(a) if row["contact_flagged"] > 0)
     same = [all(abs(x[k] - y[k]) <= 1e-10 * max(abs(x[k]), 1.0)
                 for k in ("t", "E_b", "E_c", "D", "max_speed")) for x, y in zip(a, b)]

@@ -15,7 +15,8 @@ from membrane_fem.spectral import fit_rate, growth_rate_theory
 
 # Gamma = 0: (l, dt) with |sigma| dt = 0.0045 .. 0.005, 30 steps, first 5 skipped (the discrete
 # sphere's own mesh-scale relaxation).
-RELAX = [(2, 1e-3), (3, 2.5e-4), (4, 1e-4)]
+# l = 3 runs with the slow tests (the default run stays under 10 minutes)
+RELAX = [(2, 1e-3), pytest.param(3, 2.5e-4, marks=pytest.mark.slow), (4, 1e-4)]
 
 
 @pytest.mark.parametrize("l,dt", RELAX)
@@ -40,7 +41,8 @@ def _growth(l, vertices, dt):
     return r1, r2, 2 * r2 - r1
 
 
-@pytest.mark.parametrize("l", [3, 4, 5, 6])
+@pytest.mark.parametrize("l", [3, 4, pytest.param(5, marks=pytest.mark.slow),
+                               pytest.param(6, marks=pytest.mark.slow)])
 def test_growth_rate_gamma1(l):
     theory = float(growth_rate_theory(l, 1.0))
     r1, r2, rx = _growth(l, 412, 4e-4)
