@@ -588,15 +588,7 @@ class DDGMembrane:
 
 
 # ---------------------------------------------------------------------- scenes
-def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out
+from membrane_fem.scene import _flatten  # noqa: E402  (nested scene dicts -> "a.b" keys)
 
 
 def scene_mesh(scene: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
