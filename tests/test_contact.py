@@ -169,6 +169,7 @@ def test_plate_rests_at_the_gap_set_by_load_and_xi(depth):
     assert (res.nflagged > 0) == (depth > 0)
 
 
+@pytest.mark.slow  # 30 s; the default run keeps the designed-gap test above
 def test_plate_under_twice_the_load_rests_closer():
     """Twice the load: the gap shrinks by 2^(1/3) (alpha = 4) and the sheets still hold."""
     n, depth = 12, 1
