@@ -374,6 +374,16 @@ class DDGMembrane:
         cols = np.repeat(dof[:, None, :], 9, axis=1)
         return rows.reshape(-1), cols.reshape(-1)
 
+    def _dissipation_local(self, A: np.ndarray, n: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """Per-face blocks K[f, i, j, k, l] of D (see :meth:`dissipation_matrix`)."""
+        P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
+        gg = np.einsum("fia,fka->fik", g, g)
+        loc = np.einsum("fjl,fik->fijkl", P, gg) + np.einsum("fkj,fil->fijkl", g, g)
+        if self.dilatation:
+            loc += self.dilatation * np.einsum("fij,fkl->fijkl", g, g)
+        loc *= (self.mu * A)[:, None, None, None, None]
+        return loc
+
     def dissipation_matrix(self) -> sp.csr_matrix:
         """K (3n x 3n) with v^T K v = 2 mu sum_f A_f E_f:E_f, E_f = P_f sym(G_f) P_f.
 
@@ -382,12 +392,7 @@ class DDGMembrane:
         viscosity.
         """
         A, n, g = self.face_geometry()
-        P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
-        gg = np.einsum("fia,fka->fik", g, g)
-        loc = (np.einsum("fjl,fik->fijkl", P, gg) + np.einsum("fkj,fil->fijkl", g, g))
-        if self.dilatation:
-            loc += self.dilatation * np.einsum("fij,fkl->fijkl", g, g)
-        loc *= (self.mu * A)[:, None, None, None, None]
+        loc = self._dissipation_local(A, n, g)
         N = 3 * self.nverts
         rows, cols = self._kidx
         return sp.csr_matrix((loc.reshape(-1), (rows, cols)), shape=(N, N))
@@ -467,12 +472,7 @@ class DDGMembrane:
             self._saddle_pattern()
         pat = self._pattern
         A, n, g = self.face_geometry()
-        P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
-        gg = np.einsum("fia,fka->fik", g, g)
-        kloc = (np.einsum("fjl,fik->fijkl", P, gg) + np.einsum("fkj,fil->fijkl", g, g))
-        if self.dilatation:
-            kloc += self.dilatation * np.einsum("fij,fkl->fijkl", g, g)
-        kloc *= (self.mu * A)[:, None, None, None, None]
+        kloc = self._dissipation_local(A, n, g)
         cv = self._constraint_values(A, g)
         N, m = 3 * self.nverts, pat["m"]
         # scales: mean diagonal of K and mean squared row norm of C

@@ -59,6 +59,8 @@ def test_power_residual_linear_in_dt():
         _, _, res, _ = run_mode(3, 1.0, dt, 412, n, amplitude=1e-2)
         ratios.append(res[skip:].max())
     assert ratios[0] < 0.01 and ratios[1] < 0.01, ratios
+    # halving dt halves a first-order residual (ratio 2); the band allows the fit's noise and
+    # fails for an O(1) residual (ratio ~1) or a higher-order one (ratio ~4)
     assert 1.6 < ratios[0] / ratios[1] < 2.5, ratios
 
 
@@ -97,4 +99,6 @@ def test_extrapolated_scheme_second_order_at_paper_dt():
              for dt, n, skip in ((1.2e-3, 12, 2), (6e-4, 24, 4), (3e-4, 48, 8))]
     order = np.log2((rates[0] - rates[1]) / (rates[1] - rates[2]))
     assert abs(rates[0] / theory - 1) < 0.02, rates
+    # observed order from three dt: 2 for the extrapolated scheme (measured 1.89); Euler gives
+    # ~0.9 and would fail
     assert 1.6 < order < 2.4, (order, rates)
