@@ -29,6 +29,7 @@ from membrane_fem import _backend  # noqa: F401
 import ufl
 from dolfinx import fem
 
+import forms.pressure as fpr
 from meshes.check import MeshError
 from membrane_fem import checkpoint
 from membrane_fem import contact as mcontact
@@ -156,6 +157,8 @@ class Simulation:
 
             self.lmax = scene["analysis.lmax"] or min(max(scene["initial.l"] + 4, 8),
                                                       resolution_lmax(nverts))
+        if scene["time.tolerance"]:
+            self.columns.append("step_error")
         self.spectrum_lmax = scene["analysis.spectrum_lmax"]
         if self.spectrum_lmax:
             self.columns += [f"S_{l}" for l in range(2, self.spectrum_lmax + 1)]
@@ -186,6 +189,8 @@ class Simulation:
         self.redistribution_move = 0.0
         self.redistribution_rejected = 0
         self.extrapolation_rejected = 0
+        self.steps_rejected = 0  # by the error control (time.tolerance)
+        self.step_error = 0.0
         self._quality_warned = False
         self.area0 = None
         self.solves = 0
@@ -250,18 +255,24 @@ class Simulation:
                                           "fast for the mesh")
         raise RunFailure(step, t, "the step limiter did not settle in 20 solves")
 
-    def _solve(self, step: int, t: float, dt: float, load: tuple[np.ndarray, Any] | None) -> None:
+    def _solve(self, step: int, t: float, dt: float, load: tuple[np.ndarray, Any] | None,
+               source: float | None = None) -> None:
         """One Onsager solve on the current geometry with step ``dt`` (it enters the implicit
-        bending term and the area-drift feedback)."""
-        area = self.solver.scalar(self.solver.area_form)
-        if self.area0 is None:
-            self.area0 = area
-        beta = self.scene["incompressibility.area_feedback"]
-        if abs(area / self.area0 - 1.0) <= AREA_FEEDBACK_DEADBAND:
-            beta = 0.0
+        bending term). The area-drift feedback source is that of a step ``dt`` from the current
+        area unless ``source`` is given (the half-step solves of the extrapolated scheme keep
+        the source of their full step, so the Euler and two-half-step shapes receive the same
+        area correction and the error estimate does not see it)."""
+        if source is None:
+            area = self.solver.scalar(self.solver.area_form)
+            if self.area0 is None:
+                self.area0 = area
+            beta = self.scene["incompressibility.area_feedback"]
+            if abs(area / self.area0 - 1.0) <= AREA_FEEDBACK_DEADBAND:
+                beta = 0.0
+            # area-drift feedback: div_G v = s returns the total area to A_0 over this step
+            source = beta * (self.area0 - area) / (area * dt)
         self.solver.set_dt(dt)
-        # area-drift feedback: div_G v = s returns the total area to A_0 over this step
-        self.solver.area_source.value = beta * (self.area0 - area) / (area * dt)
+        self.solver.area_source.value = self._source = source
         self.solves += 1
         try:
             self.solver.solve(*(load or ()))
@@ -279,7 +290,8 @@ class Simulation:
         s = self.solver
         ve, le = s.v.x.array.copy(), s.lam.x.array.copy()
         fe, has_load = s.load.x.array.copy(), s.has_load
-        self._solve(step, t, 0.5 * dt, self._step_load)  # the contact load of X^n, again
+        # the contact load of X^n again, and the area source of the full step
+        self._solve(step, t, 0.5 * dt, self._step_load, source=self._source)
         self._v_half = s.v.x.array.copy()
         self._v_euler = ve
         s.v.x.array[:] = 2.0 * self._v_half - ve
@@ -302,15 +314,19 @@ class Simulation:
         x = self.mesh.geometry.x
         v = self.solver.v.x.array
         x0 = x.copy()
+        if self.scene["time.tolerance"]:
+            f0 = self.free_energy(curvature=False)  # kappa is that of X^n after the solves
         v[:] = self._v_euler
         self.solver.move(dt)
         x_euler = x.copy()
         x[:] = x0
         v[:] = self._v_half
         self.solver.move(0.5 * dt)
-        self._solve(step, t, 0.5 * dt, self.contact_load())
+        self._solve(step, t, 0.5 * dt, self.contact_load(), source=self._source)
         self.solver.move(0.5 * dt)
         x_half = x.copy()
+        if self.scene["time.tolerance"]:
+            self.step_error = self._energy_error(f0, x_euler, x_half)
         x[:] = 2.0 * x_half - x_euler
         if self.inversion.count():
             x[:] = x_half
@@ -320,6 +336,90 @@ class Simulation:
                 x[:] = x0
                 raise RunFailure(step + 1, t + dt, f"{ninv} inverted element(s) after the two "
                                                    "half steps; try a smaller time.dt")
+
+    def free_energy(self, curvature: bool = True) -> float:
+        """E_b + E_p + E_c of the current shape (the curvature is updated first unless
+        ``curvature`` is False)."""
+        s = self.solver
+        if curvature:
+            s.update_curvature()
+        f = s.scalar(s.Eb_form) + fpr.pressure_jump(s.gamma) * s.scalar(s.vol_form)
+        if self.contact is not None:
+            f += self.contact.evaluate().energy
+        return f
+
+    def _energy_error(self, f0: float, x_euler: np.ndarray, x_half: np.ndarray) -> float:
+        """Error estimate of a step: the free energies F = E_b + E_p + E_c of the Euler and
+        the two-half-step shapes, |F_E - F_H| / |F_H - F^n|.
+
+        The free energy's decrement over a step is the energy dissipated in it, so this is the
+        relative error of the step's dissipation. Unlike a node-displacement norm it does not
+        follow mesh-scale modes, which relax stiffly (each linearly implicit solve damps them
+        whatever dt) but dominate the largest node displacement: measured on the 412-vertex
+        collapse, a displacement-based estimate kept dt shrinking to 1e-5 at err ~ 0.05.
+        """
+        x = self.mesh.geometry.x
+        x_now = x.copy()
+        x[:] = x_euler
+        f_e = self.free_energy()
+        x[:] = x_half
+        f_h = self.free_energy()
+        x[:] = x_now
+        drop = abs(f_h - f0)
+        if drop <= 1e-14 * max(abs(f0), 1.0):
+            return 0.0
+        return abs(f_e - f_h) / drop
+
+    def trial_advance(self, step: int, t: float, dt: float) -> np.ndarray | None:
+        """``time.tolerance``: :meth:`advance` as a trial. Returns X^{n+1} if the step's error
+        estimate is within the tolerance (None if not); X^n and the solver's fields of X^n
+        (v, lambda, curvature, load: what the row and the frame of step n show) are restored
+        either way."""
+        s = self.solver
+        fields = [s.v, s.lam, s.kappa, s.kappa_new, s.load]
+        saved = [f.x.array.copy() for f in fields]
+        state = (s.has_load, s._H, s.mu_rigid, float(s.dt_c.value),
+                 float(s.area_source.value), self.contact_result)
+        x0 = self.mesh.geometry.x.copy()
+        try:
+            self.advance(step, t, dt)
+            x_next = self.mesh.geometry.x.copy()
+        except RunFailure:  # inverted even after the two half steps: a shorter step
+            self.step_error, x_next = math.inf, None
+        self.mesh.geometry.x[:] = x0
+        for f, a in zip(fields, saved, strict=True):
+            f.x.array[:] = a
+        (s.has_load, s._H, s.mu_rigid, dt_c, source, self.contact_result) = state
+        s.dt_c.value, s.area_source.value = dt_c, source
+        return x_next if self.step_error <= self.scene["time.tolerance"] else None
+
+    def next_dt(self, dt: float, max_speed: float) -> float:
+        """The trial length of the next step after an accepted step of length ``dt``.
+
+        Back toward the nominal step (at most x1.5 per step), or with ``time.tolerance`` the
+        step the error estimate asks for (err is O(dt) relative to the displacement, so
+        dt_new = 0.9 dt tol / err, within [dt / 5, 1.5 dt]), never above ``time.dt_max``; with
+        the limiter, within the move limit at the current speed (so that re-solves are rare).
+        """
+        tol = self.scene["time.tolerance"]
+        grow = 1.5
+        if tol:
+            err = self.step_error
+            grow = 1.5 if err == 0.0 else min(1.5, max(0.2, 0.9 * tol / err))
+        dt = min(self.scene["time.dt_max"], grow * dt)
+        if self.scene["time.adaptive"] and max_speed > 0:
+            dt = min(dt, 0.95 * self.scene["time.max_move"] / max_speed)
+        return self.on_grid(dt) if tol else dt
+
+    def on_grid(self, dt: float) -> float:
+        """``dt`` rounded down to the geometric grid time.dt 2^(k/8) (steps 9% apart).
+
+        The controller's proposals are smooth functions of the state, and the error estimate
+        (a ratio of energy differences) carries the partition's round-off amplified ~1e7;
+        on the grid every partition takes the very same steps (unless a proposal falls within
+        ~1e-8 of a grid point)."""
+        k = math.floor(8.0 * math.log2(dt / self.dt) + 1e-9)
+        return self.dt * 2.0 ** (k / 8.0)
 
     def _trial_inversions(self, dt: float) -> int:
         """Inverted elements after a trial update X + dt v (the positions are restored)."""
@@ -440,6 +540,19 @@ class Simulation:
                 bad = [k for k, v in row.items() if not math.isfinite(v)]
                 if bad:
                     raise RunFailure(step, t, f"non-finite {', '.join(bad)}")
+                x_next = None
+                if self.scene["time.tolerance"] and not final:
+                    x_next = self.trial_advance(step, t, dt)
+                    if x_next is None:  # rejected: the same step again, shorter
+                        self.steps_rejected += 1
+                        dt = self.on_grid(dt * max(0.2, min(0.9, 0.9 * self.scene[
+                            "time.tolerance"] / self.step_error)))
+                        if dt < self.scene["time.dt_min"]:
+                            raise RunFailure(step, t, f"the error control needs dt = {dt:.3g} "
+                                                      f"< time.dt_min = "
+                                                      f"{self.scene['time.dt_min']:.3g}")
+                        continue
+                    row["step_error"] = self.step_error
                 rows.append(row)
                 if writer and step != resumed_step:
                     writer.row(row)
@@ -466,7 +579,10 @@ class Simulation:
                     raise RunFailure(step, t, f"time.max_steps = {self.scene['time.max_steps']} "
                                               "reached before time.t_end")
                 x_prev = self.mesh.geometry.x.copy()
-                self.advance(step, t, dt)
+                if x_next is not None:
+                    self.mesh.geometry.x[:] = x_next
+                else:
+                    self.advance(step, t, dt)
                 finite = bool(np.all(np.isfinite(self.mesh.geometry.x)))
                 if not self.comm.allreduce(finite, op=MPI.LAND):
                     self.mesh.geometry.x[:] = x_prev
@@ -486,11 +602,7 @@ class Simulation:
                 t = step * self.dt if dt == self.dt and t == (step - 1) * self.dt else t + dt
                 if self.t_end - t < tol:
                     t = self.t_end
-                # next trial step: back toward the nominal step, within the move limit at the
-                # current speed (so that re-solves are rare)
-                dt = min(self.dt, 1.5 * dt)
-                if self.scene["time.adaptive"] and row["max_speed"] > 0:
-                    dt = min(dt, 0.95 * self.scene["time.max_move"] / row["max_speed"])
+                dt = self.next_dt(dt, row["max_speed"])
         except RunFailure as e:
             bar.close()
             log.error("run stopped at %s; last good state t = %.6g written", e, t)
@@ -525,6 +637,7 @@ class Simulation:
                           max_self_intersections=self.max_intersections,
                           redistribution_rejected=self.redistribution_rejected,
                           extrapolation_rejected=self.extrapolation_rejected,
+                          steps_rejected=self.steps_rejected,
                           timings=dict(self.solver.timings),
                           linear_solver=dict(self.solver.stats))
             writer.close()

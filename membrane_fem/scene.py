@@ -82,6 +82,13 @@ KEYS: dict[str, Key] = {
                              "mean edge length, and a quarter of contact.gap with contact)"),
     "time.dt_min": Key(float, 0.0, _finite_nonneg, "a finite number >= 0 (0: time.dt / 1000)",
                        doc="the run stops if the step limiter needs a shorter step"),
+    "time.tolerance": Key(float, 0.0, lambda e: math.isfinite(e) and 0.0 <= e < 1.0,
+                          "a number in [0, 1) (0: off)",
+                          doc="error-controlled steps (time.scheme = extrapolated): the Euler "
+                              "and two-half-step shapes may differ by at most this fraction of "
+                              "the step's largest node displacement (docs/formulation.md)"),
+    "time.dt_max": Key(float, 0.0, _finite_nonneg, "a finite number >= 0 (0: automatic)",
+                       doc="longest step; 0: time.dt, or 100 time.dt with time.tolerance"),
     "output.every": Key(int, 10, lambda n: n >= 1, "an integer >= 1",
                         doc="write a shape frame every N steps (timeseries: every step)"),
     "output.shapes": Key(bool, True, doc="write the VTX shape series"),
@@ -233,6 +240,14 @@ def resolve(scene: dict[str, Any]) -> dict[str, Any]:
         scene["time.dt_min"] = scene["time.dt"] / 1000.0
     if scene["time.dt_min"] > scene["time.dt"]:
         raise SceneError(f"time.dt_min = {scene['time.dt_min']} exceeds time.dt = "
+                         f"{scene['time.dt']}")
+    if scene["time.tolerance"] and scene["time.scheme"] != "extrapolated":
+        raise SceneError("time.tolerance needs time.scheme = \"extrapolated\" (its error "
+                         "estimate is the difference of the Euler and two-half-step shapes)")
+    if not scene["time.dt_max"]:
+        scene["time.dt_max"] = scene["time.dt"] * (100.0 if scene["time.tolerance"] else 1.0)
+    if scene["time.dt_max"] < scene["time.dt"]:
+        raise SceneError(f"time.dt_max = {scene['time.dt_max']} is below time.dt = "
                          f"{scene['time.dt']}")
     if scene["initial.kind"] == "mode":
         l, m = scene["initial.l"], scene["initial.m"]

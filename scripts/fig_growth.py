@@ -28,7 +28,11 @@ from membrane_fem import spectral
 
 ROOT = Path(__file__).resolve().parents[1]
 GAMMAS = "0.5,1,1.5,2,3"
-PRESETS = {"quick": {"vertices": 800, "lmax": 10}, "full": {"vertices": 12208, "lmax": 16}}
+# full: white noise only up to l = 24 (well above the fitted l <= 16): noise up to the mesh
+# scale of 12208 vertices moves nodes by ~7e-3 R in its stiff relaxation whatever the step,
+# more than the step limiter's move bound, which then cannot settle (measured at Gamma = 0.5)
+PRESETS = {"quick": {"vertices": 800, "lmax": 10, "lagged": False, "noise_lmax": 0},
+           "full": {"vertices": 12208, "lmax": 16, "lagged": True, "noise_lmax": 24}}
 
 
 def main() -> int:
@@ -43,7 +47,8 @@ def main() -> int:
     sweep = [sys.executable, str(ROOT / "scripts" / "sweep.py")]
     if not args.collect:
         sets = [f"mesh.vertices={p['vertices']}", f"analysis.spectrum_lmax={p['lmax']}",
-                "time.scheme=extrapolated", "initial.amplitude=1e-4", "output.every=1000"]
+                "time.scheme=extrapolated", "initial.amplitude=1e-4", "output.every=1000",
+                f"solver.lagged_lu={str(p['lagged']).lower()}", f"initial.lmax={p['noise_lmax']}"]
         cmd = [*sweep, "run", "growth", "--gammas", args.gammas, "--out", str(out),
                "--ranks", str(args.ranks), "--t-end-scale", "0.06"]
         for s in sets:

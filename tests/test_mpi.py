@@ -24,10 +24,19 @@ def _mpiexec() -> str | None:
     return str(here) if here.exists() else shutil.which("mpiexec")
 
 
+# error-controlled steps: the accept/reject decisions come from allreduced energies, so the
+# ranks take the same steps as serial
+CONTROLLED = ["--set", "time.scheme=extrapolated", "--set", "time.tolerance=0.1"]
+
+
 @pytest.mark.skipif(_mpiexec() is None, reason="no mpiexec next to the interpreter or on PATH")
-def test_two_ranks_match_serial(tmp_path):
+# With error control the steps lie on a geometric grid (Simulation.on_grid), so both runs take
+# the same steps and agree like the fixed-step runs
+@pytest.mark.parametrize("extra,nrows,rtol", [([], 9, 1e-8), (CONTROLLED, None, 1e-8)],
+                         ids=["fixed", "error_controlled"])
+def test_two_ranks_match_serial(tmp_path, extra, nrows, rtol):
     env = dict(os.environ, PYTHONWARNINGS="ignore")
-    cmd = [sys.executable, "-m", "membrane_fem.cli", *ARGS]
+    cmd = [sys.executable, "-m", "membrane_fem.cli", *ARGS, *extra]
     r1 = subprocess.run(cmd + ["--out", str(tmp_path / "s")], capture_output=True, text=True,
                         env=env, timeout=600)
     assert r1.returncode == 0, r1.stderr
@@ -36,16 +45,19 @@ def test_two_ranks_match_serial(tmp_path):
     assert r2.returncode == 0, r2.stderr
     assert "2 rank(s)" in r2.stderr
     a, b = _rows(tmp_path / "s" / "timeseries.csv"), _rows(tmp_path / "p" / "timeseries.csv")
-    assert len(a) == len(b) == 9
+    assert len(a) == len(b) == (nrows or len(a))
     for key in a[0]:
-        x = np.array([r[key] for r in a])
-        y = np.array([r[key] for r in b])
+        # step_error is NaN on the last row (no step is taken from it)
+        x = np.nan_to_num(np.array([r[key] for r in a]))
+        y = np.nan_to_num(np.array([r[key] for r in b]))
         scale = max(np.abs(x).max(), 1e-300)
         if key == "area_drift":  # already relative to the area: its error is area's
             scale = 1.0
+        elif key == "step_error":  # itself a ratio of energy differences that cancel to ~1e-7
+            scale = 1e3 * scale  # of the energies: round-off reaches it at ~1e-6 (measured 2e-6)
         elif key == "residual":  # a difference of the power terms: relative to their size
             scale = max(np.abs([r[k] for r in a for k in ("D", "dE_b", "dE_p")]))
-        assert np.abs(x - y).max() <= 1e-8 * scale, (key, x, y)
+        assert np.abs(x - y).max() <= rtol * scale, (key, x, y)
 
 
 @pytest.mark.skipif(_mpiexec() is None, reason="no mpiexec next to the interpreter or on PATH")

@@ -1,0 +1,67 @@
+"""Error-controlled time steps (``time.tolerance``, docs/formulation.md "Time-step control")."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from membrane_fem import scene as sc
+from membrane_fem.spectral import fit_rate, growth_rate_theory
+
+
+def test_tolerance_needs_the_extrapolated_scheme():
+    with pytest.raises(sc.SceneError, match="extrapolated"):
+        sc.load({"gamma": 1.0, "time": {"t_end": 0.01, "tolerance": 0.1}})
+    with pytest.raises(sc.SceneError, match="dt_max"):
+        sc.load({"gamma": 1.0, "time": {"t_end": 0.01, "dt": 1e-3, "dt_max": 1e-4}})
+    s = sc.load({"gamma": 1.0, "time": {"t_end": 0.01, "tolerance": 0.1,
+                                        "scheme": "extrapolated"}})
+    assert s["time.dt_max"] == pytest.approx(100 * s["time.dt"])
+
+
+@pytest.fixture(scope="module")
+def controlled():
+    """Gamma = 1, l = 4 growth on 412 vertices from the paper's dt, at two tolerances
+    (22 and 42 steps to t = 0.03; fixed steps of 1.2e-3 take 25)."""
+    from membrane_fem.run import Simulation
+
+    runs = {}
+    for tol in (0.1, 0.05):
+        s = sc.load({"gamma": 1.0, "mesh": {"vertices": 412},
+                     "initial": {"kind": "mode", "l": 4, "amplitude": 1e-3},
+                     "time": {"dt": 1.2e-3, "t_end": 0.03, "scheme": "extrapolated",
+                              "tolerance": tol},
+                     "output": {"shapes": False}})
+        rows = Simulation(s).run(None, progress=False)
+        runs[tol] = (np.array([r["t"] for r in rows]),
+                     np.array([r["mode_amplitude"] for r in rows]), rows)
+    return runs
+
+
+def test_accepted_steps_within_tolerance(controlled):
+    for tol, (_, _, rows) in controlled.items():
+        err = np.array([r["step_error"] for r in rows[:-2]])  # the last two: cut by t_end
+        assert np.all(err <= tol), (tol, err.max())
+        assert err[5:].min() > 0.2 * tol, "the controller should use the tolerance, not idle"
+
+
+def test_controlled_growth_rate(controlled):
+    """The controlled runs agree to within 1% of theory (time error; measured 0.6%), and both
+    are within 3% of theory (the 412-vertex mesh and the amplitude's nonlinear growth: the
+    limit of small tolerances is -1.7% in this window)."""
+    theory = float(growth_rate_theory(4, 1.0))
+    err = {}
+    for tol, (t, a, _) in controlled.items():
+        sel = t >= 0.005
+        err[tol] = fit_rate(t[sel], a[sel]) / theory - 1
+    assert abs(err[0.1] - err[0.05]) < 0.01, err
+    assert max(abs(e) for e in err.values()) < 0.03, err
+
+
+def test_step_follows_the_tolerance(controlled):
+    """The estimate is first order in dt (relative to the step's energy decrement), so the
+    controlled step is proportional to the tolerance: halving it halves dt."""
+    mean_dt = {tol: np.mean([r["dt"] for r in rows[5:-2]]) for tol, (_, _, rows) in
+               controlled.items()}
+    ratio = mean_dt[0.1] / mean_dt[0.05]
+    assert 1.6 < ratio < 2.5, mean_dt
