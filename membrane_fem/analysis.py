@@ -106,7 +106,8 @@ def neck_radius(x: np.ndarray, *, bin_width: float | None = None) -> dict[str, f
     radius is the first local minimum of r(z), or the mouth's r if r only falls (an open cup).
 
     Returns:
-        None unless exactly one end is open (a sphere has none, a discocyte two), else ``{"r_neck", "z_neck", "r_mouth"}`` in the
+        None unless exactly one end is open (a sphere has none, a discocyte two), else
+        ``{"r_neck", "z_neck", "r_mouth"}`` in the
         units of ``x`` (z measured from the centroid along the axis, toward the open end).
     """
     from scipy.spatial import cKDTree
@@ -145,3 +146,28 @@ def neck_radius(x: np.ndarray, *, bin_width: float | None = None) -> dict[str, f
         if best is None or out["r_neck"] < best["r_neck"]:
             best = out
     return best
+
+
+def neck_series(folder: str | Path) -> dict[str, np.ndarray]:
+    """Neck radius of every frame of a run (``frames/NNNN.npz``): arrays ``t``, ``r_neck``
+    (NaN where :func:`neck_radius` finds no single open end) and ``h``, the mean edge length of
+    the frame's corner triangles (the mesh resolution)."""
+    files = sorted((Path(folder) / "frames").glob("[0-9]*.npz"))
+    t, r, h = [], [], []
+    for f in files:
+        with np.load(f) as d:
+            x, cells, tt = d["x"], d["cells"], float(d["t"])
+        neck = neck_radius(x)
+        corners = x[cells[:, :3]]
+        edges = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)
+        t.append(tt)
+        r.append(np.nan if neck is None else neck["r_neck"])
+        h.append(float(edges.mean()))
+    return {"t": np.array(t), "r_neck": np.array(r), "h": np.array(h)}
+
+
+def folding_time(necks: dict[str, np.ndarray], *, resolution: float = 1.0) -> float | None:
+    """t_f: the first frame time at which the neck radius is at most ``resolution`` times the
+    mesh resolution h (None: not reached in the run)."""
+    hit = np.flatnonzero(necks["r_neck"] <= resolution * necks["h"])
+    return float(necks["t"][hit[0]]) if len(hit) else None

@@ -10,9 +10,10 @@
 The step is the paper's dt = 0.0012 / Gamma^2 and, with ``--t-end-scale T``, the end time
 T / Gamma^2 (the buckling time scale), unless ``--set`` gives them.
 
-``collect`` reads every ``gamma_*`` folder: status, t_b, t_s and the smoothing duration
-(membrane_fem.analysis); with spectrum columns (``analysis.spectrum_lmax``) also the growth rate
-of every l from its power (half the slope of log S in the automatic linear window) against
+``collect`` reads every ``gamma_*`` folder: status, t_b, t_s and the smoothing duration, and
+from the frames the neck radius, t_f (the neck at the mesh resolution) and the folding duration
+t_f - t_s (membrane_fem.analysis); with spectrum columns (``analysis.spectrum_lmax``) also the
+growth rate of every l from its power (half the slope of log S in the automatic linear window) against
 theory. It fits power laws t ~ Gamma^k over the runs that reached each regime and writes a JSON
 table and, with ``--figure``, the time-scale plot (the paper's Fig. 5).
 """
@@ -104,6 +105,13 @@ def collect(args) -> int:
             continue
         ts = analysis.read_timeseries(folder)
         row.update(analysis.regimes(ts))
+        if (folder / "frames").is_dir():  # folding: until the neck reaches the mesh resolution
+            necks = analysis.neck_series(folder)
+            row["t_f_end"] = analysis.folding_time(necks)
+            ok = np.isfinite(necks["r_neck"])
+            row["r_neck_last"] = float(necks["r_neck"][ok][-1]) if ok.any() else None
+            row["folding_duration"] = (None if row["t_f_end"] is None or row["t_s_end"] is None
+                                       else row["t_f_end"] - row["t_s_end"])
         spec = sorted(int(k[2:]) for k in ts if k.startswith("S_"))
         if spec:
             rates = {}
@@ -116,7 +124,7 @@ def collect(args) -> int:
             row["growth_rates"] = rates
         rows.append(row)
     fits = {}
-    for key in ("t_b", "smoothing_duration"):
+    for key in ("t_b", "smoothing_duration", "folding_duration"):
         pts = [(r["gamma"], r[key]) for r in rows if r.get(key)]
         fits[key] = power_law([p[0] for p in pts], [p[1] for p in pts])
     out = {"runs": rows, "fits": fits}
@@ -131,7 +139,8 @@ def collect(args) -> int:
         import matplotlib.pyplot as plt
 
         fig, ax = plt.subplots(figsize=(4.5, 3.6))
-        for key, marker, label in (("t_b", "o", "$t_b$"), ("smoothing_duration", "s", "$t_s$")):
+        for key, marker, label in (("t_b", "o", "$t_b$"), ("smoothing_duration", "s", "$t_s$"),
+                                   ("folding_duration", "^", "$t_f$")):
             pts = [(r["gamma"], r[key]) for r in rows if r.get(key)]
             if not pts:
                 continue

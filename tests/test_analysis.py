@@ -92,3 +92,23 @@ def test_no_neck_on_closed_shapes_and_the_mouth_of_an_open_cup():
     out = analysis.neck_radius(_revolve(cup), bin_width=0.01)
     assert out is not None and out["r_neck"] == pytest.approx(out["r_mouth"])
     assert 0.4 < out["r_neck"] < 0.65
+
+
+def test_neck_series_and_folding_time(tmp_path):
+    """Frames whose neck closes: the neck series recovers the radii, and t_f is the first frame
+    with r_neck <= resolution x h."""
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    radii = [0.3, 0.2, 0.1, 0.05]
+    for k, rn in enumerate(radii):
+        x = _revolve(_stomatocyte(rn=rn))
+        cells = np.array([[0, 1, 2, 3, 4, 5]])  # only used for the edge length h
+        np.savez(frames / f"{k:04d}.npz", x=x, cells=cells, t=0.1 * k, step=k)
+    necks = analysis.neck_series(tmp_path)
+    assert np.allclose(necks["t"], [0.0, 0.1, 0.2, 0.3])
+    assert np.allclose(necks["r_neck"], radii, atol=0.015)
+    assert np.all(necks["h"] > 0)
+    fake = {"t": necks["t"], "r_neck": necks["r_neck"], "h": np.full(4, 0.15)}
+    assert analysis.folding_time(fake) == pytest.approx(0.2)  # r = 0.1 is the first <= 0.15
+    assert analysis.folding_time(fake, resolution=0.5) == pytest.approx(0.3)
+    assert analysis.folding_time(fake, resolution=0.1) is None

@@ -1,0 +1,113 @@
+"""Snapshot rows of the collapse for several Gamma (the paper's Fig. 1), and the shape at the end.
+
+Quick preset (800 vertices, error-controlled steps, end time 0.1 / Gamma^2; about half an hour
+on one core for the three runs):
+
+    ./mf python scripts/fig_snapshots.py --preset quick
+    ./mf python scripts/fig_snapshots.py --preset full     # the paper's 3230-vertex mesh (hours)
+    ./mf python scripts/fig_snapshots.py --collect         # only draw existing runs
+
+Runs go to results/snapshots_<preset>/gamma_<G> (scripts/sweep.py: resumable); the figure to
+docs/figures/snapshots_<preset>.png with, in each row, the frames nearest to the times
+``--times`` (fractions of the run's end time; whole shape and the cut half), and the numbers
+to docs/benchmarks/snapshots_<preset>.json: for each Gamma t_b, the end time, E_b at the end,
+and the end shape's spectral character (the power fraction of l = 2 and the dominant l, from
+the least-squares spherical-harmonic fit of the nodes) and its axial symmetry (the spread of
+the two principal moments perpendicular to the symmetry axis).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from membrane_fem import analysis, pictures, spectral
+
+ROOT = Path(__file__).resolve().parents[1]
+GAMMAS = "0.2,2.1,3"
+PRESETS = {"quick": {"vertices": 800, "cutoff": 0.0}, "full": {"vertices": 3230, "cutoff": 0.15}}
+
+
+def shape_character(x: np.ndarray, lmax: int = 10) -> dict:
+    """Spectral and symmetry measures of a shape from its nodes: the dominant degree and the
+    l = 2 fraction of the shape power (sum over m of r_lm^2, l >= 2), and the relative spread
+    of the two principal moments perpendicular to the symmetry axis (0: axisymmetric)."""
+    c = x.mean(axis=0)
+    coeff = spectral.fit_coefficients(x, c, lmax)
+    S = spectral.power_spectrum(coeff, lmax)
+    power = np.array([S[l] * (2 * l + 1) for l in range(2, lmax + 1)])
+    w = np.linalg.eigvalsh((x - c).T @ (x - c) / len(x))
+    k = int(np.argmax([abs(w[i] - np.mean(np.delete(w, i))) for i in range(3)]))
+    others = np.delete(w, k)
+    return {"dominant_l": int(2 + np.argmax(power)),
+            "l2_power_fraction": float(power[0] / power.sum()),
+            "perpendicular_moment_spread": float(abs(others[0] - others[1]) / others.mean()),
+            "principal_moments": w.tolist()}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--preset", choices=sorted(PRESETS), default="quick")
+    ap.add_argument("--gammas", default=GAMMAS)
+    ap.add_argument("--times", default="0.15,0.3,0.5,1.0",
+                    help="fractions of each run's end time to show")
+    ap.add_argument("--collect", action="store_true")
+    args = ap.parse_args()
+    p = PRESETS[args.preset]
+    out = ROOT / "results" / f"snapshots_{args.preset}"
+    if not args.collect:
+        cmd = [sys.executable, str(ROOT / "scripts" / "sweep.py"), "run", "collapse",
+               "--gammas", args.gammas, "--out", str(out), "--t-end-scale", "0.1"]
+        for s in (f"mesh.vertices={p['vertices']}", f"contact.cutoff={p['cutoff']}",
+                  "contact.implicit=true", "solver.lagged_lu=true",
+                  "time.scheme=extrapolated", "time.tolerance=0.1", "output.every=5"):
+            cmd += ["--set", s]
+        if subprocess.run(cmd).returncode:
+            print("some runs failed; drawing the others", file=sys.stderr)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    gammas = [float(g) for g in args.gammas.split(",")]
+    fractions = [float(f) for f in args.times.split(",")]
+    fig, axes = plt.subplots(len(gammas), len(fractions),
+                             figsize=(2.6 * len(fractions), 1.5 * len(gammas)), squeeze=False)
+    table = []
+    for i, g in enumerate(gammas):
+        folder = out / f"gamma_{g:g}"
+        files = pictures.frame_files(folder)
+        frames = [pictures.load_frame(f) for f in files]
+        times = np.array([f["t"] for f in frames])
+        for j, frac in enumerate(fractions):
+            k = int(np.argmin(np.abs(times - frac * times[-1])))
+            png = folder / "pictures" / f"fig1_{k:04d}.png"
+            png.parent.mkdir(exist_ok=True)
+            pictures.snapshot(frames[k], png, label=f"t = {frames[k]['t']:.3g}")
+            ax = axes[i][j]
+            ax.imshow(Image.open(png))
+            ax.set_axis_off()
+            if j == 0:
+                ax.set_title(f"$\\Gamma = {g:g}$", loc="left", fontsize=9)
+        ts = analysis.read_timeseries(folder)
+        table.append({"gamma": g, "folder": str(folder), "t_b": analysis.buckling_time(ts),
+                      "t_end": float(ts["t"][-1]), "E_b_end": float(ts["E_b"][-1]),
+                      "end_shape": shape_character(frames[-1]["x"])})
+    fig.tight_layout()
+    figure = ROOT / "docs" / "figures" / f"snapshots_{args.preset}.png"
+    fig.savefig(figure, dpi=150)
+    js = ROOT / "docs" / "benchmarks" / f"snapshots_{args.preset}.json"
+    js.write_text(json.dumps(table, indent=2) + "\n")
+    print(json.dumps(table, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
