@@ -107,8 +107,8 @@ def neck_radius(x: np.ndarray, *, bin_width: float | None = None) -> dict[str, f
 
     Returns:
         None unless exactly one end is open (a sphere has none, a discocyte two), else
-        ``{"r_neck", "z_neck", "r_mouth"}`` in the
-        units of ``x`` (z measured from the centroid along the axis, toward the open end).
+        ``{"r_neck", "z_neck", "r_mouth"}`` in the units of ``x`` (z measured from the centroid
+        along the axis, toward the open end).
     """
     from scipy.spatial import cKDTree
 

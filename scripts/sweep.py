@@ -13,9 +13,9 @@ T / Gamma^2 (the buckling time scale), unless ``--set`` gives them.
 ``collect`` reads every ``gamma_*`` folder: status, t_b, t_s and the smoothing duration, and
 from the frames the neck radius, t_f (the neck at the mesh resolution) and the folding duration
 t_f - t_s (membrane_fem.analysis); with spectrum columns (``analysis.spectrum_lmax``) also the
-growth rate of every l from its power (half the slope of log S in the automatic linear window) against
-theory. It fits power laws t ~ Gamma^k over the runs that reached each regime and writes a JSON
-table and, with ``--figure``, the time-scale plot (the paper's Fig. 5).
+growth rate of every l from its power (half the slope of log S in the automatic linear
+window) against theory. It fits power laws t ~ Gamma^k over the runs that reached each regime
+and writes a JSON table and, with ``--figure``, the time-scale plot (the paper's Fig. 5).
 """
 
 from __future__ import annotations
