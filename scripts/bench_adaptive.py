@@ -1,14 +1,15 @@
 """Error-controlled steps against fixed steps on the collapse scene (issue: adaptive time steps).
 
     ./mf python scripts/bench_adaptive.py ADAPTIVE_RUN REFERENCE_RUN [REFERENCE_RUN ...]
-        [--json docs/benchmarks/bench_adaptive.json] [--label NAME]
+        [--json docs/benchmarks/bench_adaptive.json] [--label NAME] [--figure FILE.png]
 
 Each argument is a finished run folder (``./mf run collapse --out ...``). For every reference
 the table gives steps, solves and wall time to the common end time, t_b, t_s (membrane_fem.
 analysis), E_b at the end, and the largest relative E_b difference over the run (the adaptive
 series interpolated onto the reference's times), against the adaptive run. The numbers come
 from the runs' own ``timeseries.csv`` and ``status.json``; the JSON entry ``--label`` is
-added to (or replaced in) the file, so several meshes share one table.
+added to (or replaced in) the file, so several meshes share one table. ``--figure`` draws the
+frame nearest to the common end time of every run side by side (whole shape and cut half).
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ def main() -> int:
     ap.add_argument("references", type=Path, nargs="+")
     ap.add_argument("--json", type=Path, default=Path("docs/benchmarks/bench_adaptive.json"))
     ap.add_argument("--label", default=None)
+    ap.add_argument("--figure", type=Path, default=None)
     args = ap.parse_args()
     ad_ts = analysis.read_timeseries(args.adaptive)
     entries = []
@@ -74,7 +76,38 @@ def main() -> int:
     table[args.label or args.adaptive.name] = entries
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(table, indent=2) + "\n")
+    if args.figure:
+        t_end = min(e["t_end"] for e in entries)
+        end_shapes([args.adaptive, *args.references], t_end, args.figure)
     return 0
+
+
+def end_shapes(runs: list[Path], t_end: float, figure: Path) -> None:
+    """The frame nearest to ``t_end`` of each run, side by side, titled with its steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    from membrane_fem import pictures
+
+    fig, axes = plt.subplots(1, len(runs), figsize=(3.4 * len(runs), 2.2), squeeze=False)
+    for ax, run in zip(axes[0], runs, strict=True):
+        frames = [pictures.load_frame(f) for f in pictures.frame_files(run)]
+        k = int(np.argmin([abs(f["t"] - t_end) for f in frames]))
+        png = run / "pictures" / f"end_{k:04d}.png"
+        png.parent.mkdir(exist_ok=True)
+        pictures.snapshot(frames[k], png, label=f"t = {frames[k]['t']:.3g}")
+        ts = analysis.read_timeseries(run)
+        keep = ts["t"] <= t_end * (1 + 1e-9)
+        ax.imshow(Image.open(png))
+        ax.set_axis_off()
+        ax.set_title(f"{run.name}: {np.count_nonzero(keep) - 1} steps, "
+                     f"$E_b$ = {np.interp(t_end, ts['t'], ts['E_b']):.1f}", fontsize=8)
+    fig.tight_layout()
+    figure.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(figure, dpi=150)
 
 
 if __name__ == "__main__":

@@ -66,11 +66,17 @@ def ddg_energy(x, cells) -> tuple[float, float] | None:
 
 
 def mem3dg_energy(x, cells) -> tuple[float, float] | None:
+    """Mem3DG's bending energy in our convention (its 2 K_b int H^2, halved) and the best wall
+    time of one energy evaluation; None if pymem3dg is not installed (docs/ddg.md, "Mem3DG")."""
     try:
         import pymem3dg  # noqa: F401
     except ImportError:
         return None
-    return None  # see docs/benchmarks: Mem3DG is an optional dependency (not built here)
+    from bench_mem3dg import Mem3DGBending
+
+    m = Mem3DGBending(np.asarray(x, float), np.asarray(cells, np.int64))
+    (e, _), wall = best_of(lambda: m.evaluate(x))
+    return 0.5 * e, wall
 
 
 def main() -> None:

@@ -8,7 +8,9 @@ Panels (docs/figures/work_precision.png; numbers in docs/benchmarks/work_precisi
   (ii) the Gamma = 1 dominant growth rate (l = 4, theory 75.66) with the paper's dt = 0.0012:
        FEM Euler and extrapolated on 412, 800, 1600 vertices;
   (iii) E_b of an oblate (1, 1, 0.5) and a prolate (1, 1, 2) spheroid against 1-D quadrature
-       (scripts/bench_spheroid.py): FEM k = 1, 2 and DDG.
+       (scripts/bench_spheroid.py): FEM k = 1, 2, DDG and, if pymem3dg is installed, Mem3DG
+       (its energy is the DDG baseline's to round-off: docs/ddg.md). ``--spheroid-only`` redoes
+       panel (iii) in one run and keeps (i) and (ii) from the existing JSON.
 Wall times include mesh generation and set-up (what a user waits for one number).
 Ratios: at the DDG's l = 2 errors, the FEM wall time interpolated (log-log) on its curve.
 
@@ -84,11 +86,17 @@ def interpolate_wall(points: list[dict], error: float) -> float | None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="412 and 800 vertices only")
+    ap.add_argument("--spheroid-only", action="store_true",
+                    help="redo only panel (iii), keeping (i) and (ii) from the JSON")
     args = ap.parse_args()
     meshes = [412, 800] if args.quick else [412, 800, 1600]
     out: dict = {"load_average_start": list(os.getloadavg()), "decay": [], "growth": [],
                  "spheroid": []}
-    for l, dt in ((2, 1e-3), (4, 1e-4)):
+    if args.spheroid_only:
+        old = json.loads(OUT_JSON.read_text())
+        out.update({k: old[k] for k in ("decay", "growth", "l2_ratios")})
+        out["decay_growth_load_average_start"] = old.get("load_average_start")
+    for l, dt in ((2, 1e-3), (4, 1e-4)) if not args.spheroid_only else ():
         for nv in meshes:
             for k in (1, 2):
                 out["decay"].append(fem_rate(l, 0.0, nv, dt, 30, 5, 1e-4, degree=k))
@@ -99,7 +107,7 @@ def main() -> None:
                                (412, "vertex", 4, 5e-5), (800, "vertex", 4, 1.25e-5)]:
         out["decay"].append(ddg_rate(l, nv, tension, dt))
         print(json.dumps(out["decay"][-1]), flush=True)
-    for nv in meshes:
+    for nv in meshes if not args.spheroid_only else ():
         for scheme in ("euler", "extrapolated"):
             out["growth"].append(fem_rate(4, 1.0, nv, 1.2e-3, 12, 3, 1e-4, scheme=scheme))
             print(json.dumps(out["growth"][-1]), flush=True)
@@ -119,9 +127,13 @@ def main() -> None:
             d = bs.ddg_energy(x1 * s, c1)
             out["spheroid"].append({"method": "ddg", "shape": name, "vertices": nv,
                                     "rel_error": abs(d[0] / ref - 1), "wall_s": d[1]})
+            m = bs.mem3dg_energy(x1 * s, c1)
+            if m is not None:
+                out["spheroid"].append({"method": "mem3dg", "shape": name, "vertices": nv,
+                                        "rel_error": abs(m[0] / ref - 1), "wall_s": m[1]})
     # ratios at the DDG's l = 2 errors
     ratios = []
-    for p in out["decay"]:
+    for p in out["decay"] if not args.spheroid_only else ():
         if p["method"].startswith("ddg") and p["l"] == 2:
             for k in (1, 2):
                 fem = [q for q in out["decay"] if q["method"] == f"fem_k{k}" and q["l"] == 2]
@@ -133,7 +145,8 @@ def main() -> None:
                                "fem": f"fem_k{k}",
                                "fem_best_error_s": min((q["rel_error"], q["wall_s"])
                                                        for q in fem)})
-    out["l2_ratios"] = ratios
+    if not args.spheroid_only:
+        out["l2_ratios"] = ratios
     OUT_JSON.write_text(json.dumps(out, indent=2) + "\n")
 
     import matplotlib
@@ -143,7 +156,8 @@ def main() -> None:
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.9))
     style = {"fem_k1": ("C0", "s"), "fem_k2": ("C1", "o"), "ddg_face": ("C2", "^"),
-             "ddg_vertex": ("C3", "v"), "ddg": ("C2", "^"), "fem_k2_extrapolated": ("C4", "D")}
+             "ddg_vertex": ("C3", "v"), "ddg": ("C2", "^"), "fem_k2_extrapolated": ("C4", "D"),
+             "mem3dg": ("C5", "x")}
     for l, fill in ((2, True), (4, False)):
         for m in ("fem_k1", "fem_k2", "ddg_face", "ddg_vertex"):
             pts = sorted((p["wall_s"], p["rel_error"]) for p in out["decay"]
@@ -158,10 +172,12 @@ def main() -> None:
         c, mk = style[m]
         axes[1].loglog(*zip(*pts), marker=mk, color=c, label=m)
     axes[1].set_title(r"$\Gamma=1$, $\ell=4$ growth, $\Delta t=0.0012$")
-    for m in ("fem_k1", "fem_k2", "ddg"):
+    for m in ("fem_k1", "fem_k2", "ddg", "mem3dg"):
         for shape, ls in (("oblate", "-"), ("prolate", "--")):
             pts = sorted((p["wall_s"], p["rel_error"]) for p in out["spheroid"]
                          if p["method"] == m and p["shape"] == shape)
+            if not pts:
+                continue
             c, mk = style[m]
             axes[2].loglog(*zip(*pts), marker=mk, color=c, ls=ls, label=f"{m} {shape}")
     axes[2].set_title(r"spheroid $E_b$")
@@ -171,7 +187,7 @@ def main() -> None:
     axes[0].set_ylabel("relative error")
     fig.tight_layout()
     fig.savefig(OUT_FIG, dpi=130)
-    print(json.dumps(ratios, indent=1))
+    print(json.dumps(out["l2_ratios"], indent=1))
 
 
 if __name__ == "__main__":
