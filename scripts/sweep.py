@@ -141,6 +141,8 @@ def collect(args) -> int:
         fig, ax = plt.subplots(figsize=(4.5, 3.6))
         for key, marker, label in (("t_b", "o", "$t_b$"), ("smoothing_duration", "s", "$t_s$"),
                                    ("folding_duration", "^", "$t_f$")):
+            if key not in args.keys.split(","):
+                continue
             pts = [(r["gamma"], r[key]) for r in rows if r.get(key)]
             if not pts:
                 continue
@@ -174,6 +176,8 @@ def main() -> int:
     c.add_argument("out", type=Path)
     c.add_argument("--json", type=Path, default=None)
     c.add_argument("--figure", type=Path, default=None)
+    c.add_argument("--keys", default="t_b,smoothing_duration,folding_duration",
+                   help="time scales to draw (e.g. only t_b for runs that end after buckling)")
     args = ap.parse_args()
     return run(args) if args.what == "run" else collect(args)
 
