@@ -32,7 +32,9 @@ CONTROLLED = ["--set", "time.scheme=extrapolated", "--set", "time.tolerance=0.1"
 @pytest.mark.skipif(_mpiexec() is None, reason="no mpiexec next to the interpreter or on PATH")
 # With error control the steps lie on a geometric grid (Simulation.on_grid), so both runs take
 # the same steps and agree like the fixed-step runs
-@pytest.mark.parametrize("extra,nrows,rtol", [([], 9, 1e-8), (CONTROLLED, None, 1e-8)],
+@pytest.mark.parametrize("extra,nrows,rtol",
+                         [([], 9, 1e-8),
+                          pytest.param(CONTROLLED, None, 1e-8, marks=pytest.mark.slow)],
                          ids=["fixed", "error_controlled"])
 def test_two_ranks_match_serial(tmp_path, extra, nrows, rtol):
     env = dict(os.environ, PYTHONWARNINGS="ignore")

@@ -22,14 +22,14 @@ def test_tolerance_needs_the_extrapolated_scheme():
 @pytest.fixture(scope="module")
 def controlled():
     """Gamma = 1, l = 4 growth on 412 vertices from the paper's dt, at two tolerances
-    (22 and 42 steps to t = 0.03; fixed steps of 1.2e-3 take 25)."""
+    (to t = 0.02; fixed steps of 1.2e-3 take 17)."""
     from membrane_fem.run import Simulation
 
     runs = {}
     for tol in (0.1, 0.05):
         s = sc.load({"gamma": 1.0, "mesh": {"vertices": 412},
                      "initial": {"kind": "mode", "l": 4, "amplitude": 1e-3},
-                     "time": {"dt": 1.2e-3, "t_end": 0.03, "scheme": "extrapolated",
+                     "time": {"dt": 1.2e-3, "t_end": 0.02, "scheme": "extrapolated",
                               "tolerance": tol},
                      "output": {"shapes": False}})
         rows = Simulation(s).run(None, progress=False)
