@@ -15,8 +15,9 @@ from membrane_fem.spectral import fit_rate, growth_rate_theory
 
 # Gamma = 0: (l, dt) with |sigma| dt = 0.0045 .. 0.005, 30 steps, first 5 skipped (the discrete
 # sphere's own mesh-scale relaxation).
-# l = 3 runs with the slow tests (the default run stays under 10 minutes)
-RELAX = [(2, 1e-3), pytest.param(3, 2.5e-4, marks=pytest.mark.slow), (4, 1e-4)]
+# l = 3 and 4 run with the slow tests (the default run stays under 10 minutes)
+RELAX = [(2, 1e-3), pytest.param(3, 2.5e-4, marks=pytest.mark.slow),
+         pytest.param(4, 1e-4, marks=pytest.mark.slow)]
 
 
 @pytest.mark.parametrize("l,dt", RELAX)
@@ -41,7 +42,8 @@ def _growth(l, vertices, dt):
     return r1, r2, 2 * r2 - r1
 
 
-@pytest.mark.parametrize("l", [3, 4, pytest.param(5, marks=pytest.mark.slow),
+@pytest.mark.parametrize("l", [pytest.param(3, marks=pytest.mark.slow), 4,
+                               pytest.param(5, marks=pytest.mark.slow),
                                pytest.param(6, marks=pytest.mark.slow)])
 def test_growth_rate_gamma1(l):
     theory = float(growth_rate_theory(l, 1.0))
