@@ -29,7 +29,6 @@ from membrane_fem import _backend  # noqa: F401
 import ufl
 from dolfinx import fem
 
-import forms.pressure as fpr
 from meshes.check import MeshError
 from membrane_fem import checkpoint
 from membrane_fem import contact as mcontact
@@ -343,7 +342,8 @@ class Simulation:
         s = self.solver
         if curvature:
             s.update_curvature()
-        f = s.scalar(s.Eb_form) + fpr.pressure_jump(s.gamma) * s.scalar(s.vol_form)
+        e = s.energies()
+        f = e["E_b"] + e["E_p"]
         if self.contact is not None:
             f += self.contact.evaluate().energy
         return f

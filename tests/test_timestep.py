@@ -64,4 +64,7 @@ def test_step_follows_the_tolerance(controlled):
     mean_dt = {tol: np.mean([r["dt"] for r in rows[5:-2]]) for tol, (_, _, rows) in
                controlled.items()}
     ratio = mean_dt[0.1] / mean_dt[0.05]
+    # err ~ dt gives ratio 2; an estimate that does not shrink with dt (the displacement-based
+    # one in docs/formulation.md) drives dt to its floor at both tolerances (ratio ~1), and an
+    # err ~ dt^2 estimate gives sqrt(2) = 1.41: both fail the band
     assert 1.6 < ratio < 2.5, mean_dt
