@@ -189,6 +189,7 @@ class Simulation:
         self.redistribution_rejected = 0
         self.extrapolation_rejected = 0
         self.steps_rejected = 0  # by the error control (time.tolerance)
+        self.stopped_at_contact = False  # time.stop_at_contact ended the run
         self.step_error = 0.0
         self._quality_warned = False
         self.area0 = None
@@ -540,6 +541,9 @@ class Simulation:
                 bad = [k for k, v in row.items() if not math.isfinite(v)]
                 if bad:
                     raise RunFailure(step, t, f"non-finite {', '.join(bad)}")
+                if (self.scene["time.stop_at_contact"] and not final
+                        and row.get("contact_flagged", 0.0) > 0):
+                    final = self.stopped_at_contact = True  # t_b reached: this row is the last
                 x_next = None
                 if self.scene["time.tolerance"] and not final:
                     x_next = self.trial_advance(step, t, dt)
@@ -638,6 +642,7 @@ class Simulation:
                           redistribution_rejected=self.redistribution_rejected,
                           extrapolation_rejected=self.extrapolation_rejected,
                           steps_rejected=self.steps_rejected,
+                          stopped_at_contact=self.stopped_at_contact,
                           timings=dict(self.solver.timings),
                           linear_solver=dict(self.solver.stats))
             writer.close()

@@ -84,9 +84,13 @@ KEYS: dict[str, Key] = {
                        doc="the run stops if the step limiter needs a shorter step"),
     "time.tolerance": Key(float, 0.0, lambda e: math.isfinite(e) and 0.0 <= e < 1.0,
                           "a number in [0, 1) (0: off)",
-                          doc="error-controlled steps (time.scheme = extrapolated): the Euler "
-                              "and two-half-step shapes may differ by at most this fraction of "
-                              "the step's largest node displacement (docs/formulation.md)"),
+                          doc="error-controlled steps (time.scheme = extrapolated): the free "
+                              "energy of the Euler and two-half-step shapes may differ by at "
+                              "most this fraction of the energy the step changes "
+                              "(docs/formulation.md)"),
+    "time.stop_at_contact": Key(bool, False,
+                                doc="end the run (status finished) at the first step with a face "
+                                    "flagged for contact, t_b (for sweeps of the buckling time)"),
     "time.dt_max": Key(float, 0.0, _finite_nonneg, "a finite number >= 0 (0: automatic)",
                        doc="longest step; 0: time.dt, or 100 time.dt with time.tolerance"),
     "output.every": Key(int, 10, lambda n: n >= 1, "an integer >= 1",
@@ -244,6 +248,9 @@ def resolve(scene: dict[str, Any]) -> dict[str, Any]:
     if scene["time.tolerance"] and scene["time.scheme"] != "extrapolated":
         raise SceneError("time.tolerance needs time.scheme = \"extrapolated\" (its error "
                          "estimate is the difference of the Euler and two-half-step shapes)")
+    if scene["time.stop_at_contact"] and not scene["contact.enabled"]:
+        raise SceneError("time.stop_at_contact needs contact.enabled = true (first contact is "
+                         "detected by the contact module's face flags)")
     if not scene["time.dt_max"]:
         scene["time.dt_max"] = scene["time.dt"] * (100.0 if scene["time.tolerance"] else 1.0)
     if scene["time.dt_max"] < scene["time.dt"]:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -38,14 +39,17 @@ def one(vertices: int, ranks: int, steps: int, folder: Path) -> dict:
            "--set", "output.shapes=false", "--set", "output.checkpoints=false",
            "--set", "output.snapshots=false", "--set", "analysis.intersections=false",
            "--set", "time.adaptive=false"]
+    rss0 = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     r = subprocess.run(cmd, capture_output=True, text=True,
                        env=dict(os.environ, PYTHONWARNINGS="ignore"))
     if r.returncode:
         raise RuntimeError(r.stderr[-2000:])
     st = json.loads((folder / "status.json").read_text())
     n = st["solves"]
+    rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss  # KiB, largest process so far
     return {"ranks": ranks, "steps": n, "wall_per_step_s": st["wall_seconds"] / n,
-            "phases_per_step_s": {k: v / n for k, v in st["timings"].items()}}
+            "phases_per_step_s": {k: v / n for k, v in st["timings"].items()},
+            "peak_rss_per_process_GiB": (rss / 2**20 if rss > rss0 else None)}
 
 
 def amdahl(t1: float, t2: float) -> float:
@@ -58,7 +62,9 @@ def main() -> None:
     ap.add_argument("--meshes", default="12208,50000")
     ap.add_argument("--steps", type=int, default=4)
     args = ap.parse_args()
-    results = {"cores": os.cpu_count(), "load_average_before": list(os.getloadavg()), "meshes": {}}
+    # other meshes' entries of an earlier run are kept (a mesh measured again is replaced)
+    results = json.loads(OUT.read_text()) if OUT.exists() else {"meshes": {}}
+    results.update({"cores": os.cpu_count(), "load_average_before": list(os.getloadavg())})
     with tempfile.TemporaryDirectory() as tmp:
         for nv in (int(v) for v in args.meshes.split(",")):
             runs = [one(nv, p, args.steps, Path(tmp) / f"{nv}_{p}") for p in (1, 2)]
@@ -69,10 +75,10 @@ def main() -> None:
                           / max(b["phases_per_step_s"].get(k, 0.0), 1e-12)}
                       for k in a["phases_per_step_s"]}
             model = {p: a["wall_per_step_s"] * (f + (1 - f) / p) for p in (4, 8, 16, 32, 64)}
-            results["meshes"][nv] = {"runs": runs, "speedup_2": a["wall_per_step_s"]
+            results["meshes"][str(nv)] = {"runs": runs, "speedup_2": a["wall_per_step_s"]
                                      / b["wall_per_step_s"], "serial_fraction": f,
                                      "phases": phases, "model_wall_per_step_s": model}
-            print(nv, json.dumps(results["meshes"][nv], indent=1), flush=True)
+            print(nv, json.dumps(results["meshes"][str(nv)], indent=1), flush=True)
             OUT.write_text(json.dumps(results, indent=2) + "\n")
 
 

@@ -91,6 +91,7 @@ BAD = [
      "too coarse for contact.cutoff"),
     (["--set", "contact.depth=9"], "contact.depth must be"),
     (["--set", "time.dt_min=0.01"], "time.dt_min"),
+    (["--set", "time.stop_at_contact=true"], "needs contact.enabled"),
     (["--set", "initial.kind=noise", "--set", "initial.amplitude=0.1"],
      "inverted or degenerate"),
 ]

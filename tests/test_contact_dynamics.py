@@ -85,3 +85,21 @@ def test_paper_mesh_collapse_never_intersects(tmp_path):
     first = next(i for i, row in enumerate(rows) if row["contact_flagged"] > 0)
     assert any(row["dE_b"] < 0 for row in rows[first:])
     assert all(f["self_intersections"] == 0 for f in _frames(out))
+
+
+def test_stop_at_contact_ends_at_first_flag(tmp_path, contact_run):
+    """time.stop_at_contact: the run is the contact run up to its first flagged row (t_b), which
+    is its last row; the status says finished and why."""
+    out = tmp_path / "tb"
+    r = _cli("run", "collapse", "--out", str(out), *SMALL, "--set", "time.stop_at_contact=true")
+    assert r.returncode == 0, r.stderr
+    a = _rows(contact_run / "timeseries.csv")
+    b = _rows(out / "timeseries.csv")
+    first = next(i for i, row in enumerate(a) if row["contact_flagged"] > 0)
+    assert len(b) == first + 1 and b[-1]["contact_flagged"] > 0
+    assert all(row["contact_flagged"] == 0 for row in b[:-1])
+    assert all(abs(x["E_b"] - y["E_b"]) <= 1e-10 * abs(x["E_b"])
+               for x, y in zip(a, b, strict=False))
+    status = json.loads((out / "status.json").read_text())
+    assert status["status"] == "finished" and status["stopped_at_contact"] is True
+    assert status["t_end"] == pytest.approx(b[-1]["t"]) and b[-1]["t"] < 0.07

@@ -1,0 +1,122 @@
+"""Power-budget closure against the error tolerance: the Gamma = 1 collapse through first contact.
+
+Each tolerance eps runs the collapse scene (error-controlled steps, ``time.scheme =
+"extrapolated"``, so every row's powers are taken along the Richardson velocity and the residual
+D + dE_b + dE_p + dE_c - area_power is O(dt^2)) to ``--t-end`` and measures, over the whole run,
+
+    closure = max_t |residual| / max_t D          (the issue's criterion: below 1%)
+
+and the median of |residual| / D. Over the finest ``--fit`` tolerances it fits closure ~ eps^p
+(p ~ 2 when the step is proportional to eps) and states the tolerance that the fit needs for 1%.
+
+Runs go to ``--out``/tol_<eps> (a finished run is reused); the numbers to
+docs/benchmarks/bench_budget.json, the residual over time to docs/figures/budget_closure.png.
+
+Usage:
+    ./mf python scripts/bench_budget.py [--tolerances 0.1,0.05,0.025,0.0125] [--vertices 412]
+        [--t-end 0.06] [--out results/budget_412]
+Needs one core for about 20 minutes (412 vertices).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from membrane_fem import analysis
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(eps: float, folder: Path, vertices: int, t_end: float, extra: list[str]) -> None:
+    status = folder / "status.json"
+    if status.exists() and json.loads(status.read_text()).get("status") == "finished":
+        return
+    exe = Path(sys.executable).parent / "membrane-fem"
+    cmd = [str(exe), "run", "collapse", "--out", str(folder), "--overwrite", "--no-progress",
+           "--set", f"mesh.vertices={vertices}", "--set", "contact.cutoff=0",
+           "--set", "time.scheme=extrapolated", "--set", f"time.tolerance={eps}",
+           "--set", f"time.t_end={t_end}", "--set", "output.every=20"]
+    for s in extra:
+        cmd += ["--set", s]
+    print(" ".join(cmd), flush=True)
+    r = subprocess.run(cmd, env=dict(os.environ, PYTHONWARNINGS="ignore"))
+    if r.returncode:
+        raise SystemExit(f"run for tolerance {eps} failed ({folder})")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tolerances", default="0.1,0.05,0.025,0.0125")
+    ap.add_argument("--vertices", type=int, default=412)
+    ap.add_argument("--t-end", type=float, default=0.06)
+    ap.add_argument("--fit", type=int, default=3, help="fit over the finest N tolerances")
+    ap.add_argument("--out", type=Path, default=ROOT / "results" / "budget_412")
+    ap.add_argument("--set", action="append", default=[], help="more scene keys for every run")
+    ap.add_argument("--json", type=Path, default=ROOT / "docs" / "benchmarks" / "bench_budget.json")
+    ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "budget_closure.png")
+    args = ap.parse_args()
+    tols = sorted((float(e) for e in args.tolerances.split(",")), reverse=True)
+    entries = []
+    for eps in tols:
+        folder = args.out / f"tol_{eps:g}"
+        run(eps, folder, args.vertices, args.t_end, args.set)
+        ts = analysis.read_timeseries(folder)
+        st = json.loads((folder / "status.json").read_text())
+        res, D = np.abs(ts["residual"]), np.abs(ts["D"])
+        k = int(np.argmax(res))
+        entries.append({
+            "tolerance": eps, "folder": str(folder), "steps": int(len(ts["t"]) - 1),
+            "steps_rejected": st.get("steps_rejected"), "wall_seconds": st.get("wall_seconds"),
+            "t_b": analysis.buckling_time(ts), "max_D": float(D.max()),
+            "closure": float(res.max() / D.max()), "t_of_max_residual": float(ts["t"][k]),
+            "dt_at_max_residual": float(ts["dt"][k]),
+            "median_abs_residual_over_D": float(np.median(res / D))})
+        e = entries[-1]
+        print(f"eps = {eps:g}: {e['steps']} steps, closure {100 * e['closure']:.2f}% "
+              f"(at t = {e['t_of_max_residual']:.4g}, dt = {e['dt_at_max_residual']:.2g}), "
+              f"median {100 * e['median_abs_residual_over_D']:.2f}%", flush=True)
+    fit = entries[-args.fit:]
+    out = {"scene": "collapse", "gamma": 1.0, "vertices": args.vertices, "t_end": args.t_end,
+           "extra": args.set, "runs": entries}
+    if len(fit) >= 2:
+        p, c = np.polyfit(np.log([e["tolerance"] for e in fit]),
+                          np.log([e["closure"] for e in fit]), 1)
+        out["fit"] = {"over": [e["tolerance"] for e in fit], "exponent": float(p),
+                      "tolerance_for_1_percent": float(np.exp((np.log(0.01) - c) / p))}
+        print(f"closure ~ eps^{p:.2f}; 1% needs eps = {out['fit']['tolerance_for_1_percent']:.3g}")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(out, indent=2) + "\n")
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for e in entries:
+        ts = analysis.read_timeseries(Path(e["folder"]))
+        ax.semilogy(ts["t"], np.abs(ts["residual"]) / e["max_D"], lw=1,
+                    label=f"$\\epsilon$ = {e['tolerance']:g} ({e['steps']} steps)")
+    ax.axhline(0.01, color="k", lw=0.8, ls="--")
+    if entries[0]["t_b"]:
+        ax.axvline(entries[0]["t_b"], color="0.6", lw=0.8)
+    ax.set_xlabel(r"$t / t_c$")
+    ax.set_ylabel(r"|residual| / max $D$")
+    ax.set_title(f"Power budget, $\\Gamma$ = 1 collapse, {args.vertices} vertices", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    args.figure.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.figure, dpi=150)
+    print(args.json, args.figure)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
