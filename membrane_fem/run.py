@@ -398,8 +398,9 @@ class Simulation:
         """The trial length of the next step after an accepted step of length ``dt``.
 
         Back toward the nominal step (at most x1.5 per step), or with ``time.tolerance`` the
-        step the error estimate asks for (err is O(dt) relative to the displacement, so
-        dt_new = 0.9 dt tol / err, within [dt / 5, 1.5 dt]), never above ``time.dt_max``; with
+        step the error estimate asks for (err, the relative error of the step's energy change,
+        is O(dt), so dt_new = 0.9 dt tol / err, within [dt / 5, 1.5 dt]), never above
+        ``time.dt_max``; with
         the limiter, within the move limit at the current speed (so that re-solves are rare).
         """
         tol = self.scene["time.tolerance"]

@@ -9,12 +9,16 @@ D + dE_b + dE_p + dE_c - area_power is O(dt^2)) to ``--t-end`` and measures, ove
 and the median of |residual| / D. Over the finest ``--fit`` tolerances it fits closure ~ eps^p
 (p ~ 2 when the step is proportional to eps) and states the tolerance that the fit needs for 1%.
 
+Contact is linearly implicit (``contact.implicit``): with the explicit penalty the 412-vertex run
+chatters after first contact (the step grows to 5e-4 and the next row's contact power jumps to
+~4e4), and those rows alone put the closure at 61% for eps = 0.1 (measured).
+
 Runs go to ``--out``/tol_<eps> (a finished run is reused); the numbers to
 docs/benchmarks/bench_budget.json, the residual over time to docs/figures/budget_closure.png.
 
 Usage:
-    ./mf python scripts/bench_budget.py [--tolerances 0.1,0.05,0.025,0.0125] [--vertices 412]
-        [--t-end 0.06] [--out results/budget_412]
+    ./mf python scripts/bench_budget.py [--tolerances 0.1,0.05,0.025] [--vertices 412]
+        [--t-end 0.06] [--out results/budget_412i]
 Needs one core for about 20 minutes (412 vertices).
 """
 
@@ -41,6 +45,7 @@ def run(eps: float, folder: Path, vertices: int, t_end: float, extra: list[str])
     exe = Path(sys.executable).parent / "membrane-fem"
     cmd = [str(exe), "run", "collapse", "--out", str(folder), "--overwrite", "--no-progress",
            "--set", f"mesh.vertices={vertices}", "--set", "contact.cutoff=0",
+           "--set", "contact.implicit=true", "--set", "solver.lagged_lu=true",
            "--set", "time.scheme=extrapolated", "--set", f"time.tolerance={eps}",
            "--set", f"time.t_end={t_end}", "--set", "output.every=20"]
     for s in extra:
@@ -53,11 +58,11 @@ def run(eps: float, folder: Path, vertices: int, t_end: float, extra: list[str])
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--tolerances", default="0.1,0.05,0.025,0.0125")
+    ap.add_argument("--tolerances", default="0.1,0.05,0.025")
     ap.add_argument("--vertices", type=int, default=412)
     ap.add_argument("--t-end", type=float, default=0.06)
     ap.add_argument("--fit", type=int, default=3, help="fit over the finest N tolerances")
-    ap.add_argument("--out", type=Path, default=ROOT / "results" / "budget_412")
+    ap.add_argument("--out", type=Path, default=ROOT / "results" / "budget_412i")
     ap.add_argument("--set", action="append", default=[], help="more scene keys for every run")
     ap.add_argument("--json", type=Path, default=ROOT / "docs" / "benchmarks" / "bench_budget.json")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "budget_closure.png")
