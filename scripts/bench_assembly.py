@@ -14,7 +14,7 @@ Writes docs/benchmarks/bench_assembly.json. Usage:
     ./mf python scripts/bench_assembly.py [--vertices 3230] [--repeat 3]
 """
 
-from __future__ import annotations
+from __future__ import annotations  # noqa: I001 (membrane_fem._backend first)
 
 import argparse
 import json

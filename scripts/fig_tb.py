@@ -6,9 +6,9 @@ differ only in A_0 then differ by sigma_max * (t_b(A_2) - t_b(A_1)) = ln(A_1 / A
 Gamma, whatever A_c(Gamma) is; the fitted exponent of t_b itself is -2 only once ln(1/A_0)
 dominates the Gamma dependence of ln A_c.
 
-Reads the JSON tables of ``scripts/sweep.py collect`` (``--sweeps "label=FILE;label=FILE..."``; the first two
-must be the same mesh with amplitudes ``--amplitudes A1,A2``) and writes the two-panel figure and
-a JSON of the differences.
+Reads the JSON tables of ``scripts/sweep.py collect`` (``--sweeps "label=FILE;label=FILE..."``;
+the first two must be the same mesh with amplitudes ``--amplitudes A1,A2``) and writes the
+two-panel figure and a JSON of the differences.
 
 Usage:
     ./mf python scripts/fig_tb.py [--sweeps ...] [--amplitudes 1e-3,1e-5]
