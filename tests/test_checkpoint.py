@@ -70,6 +70,7 @@ def test_sigkill_then_resume_matches_uninterrupted(tmp_path, reference):
     assert (out / "shapes.r1.bp").is_dir() and (out / "shapes.bp").is_dir()
 
 
+@pytest.mark.slow  # default run under 10 minutes; the SIGKILL resume test stays
 def test_sigterm_records_the_checkpoint_and_resumes(tmp_path, reference):
     """SIGTERM (a batch system's time limit): the run stops after the current step with a
     checkpoint of it, exit code 130, status.json says interrupted and from which step, and the
@@ -87,6 +88,7 @@ def test_sigterm_records_the_checkpoint_and_resumes(tmp_path, reference):
     _compare(rows, _rows(out / "timeseries.csv"), 1e-10)
 
 
+@pytest.mark.slow  # default run under 10 minutes; 2 ranks against serial stays (test_mpi)
 @pytest.mark.skipif(_mpiexec() is None, reason="no mpiexec")
 def test_resume_on_two_ranks(tmp_path, reference):
     rows, _ = reference

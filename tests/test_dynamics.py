@@ -54,6 +54,7 @@ def test_growth_rate_gamma1(l):
     assert abs(ex) < abs(e2) < abs(e1), (e1, e2, ex)
 
 
+@pytest.mark.slow  # default run under 10 minutes (the budget: test_contact_dynamics, bench_budget)
 def test_power_residual_linear_in_dt():
     """|D + dE_b + dE_p| / D below 1% during linear growth, shrinking ~linearly with dt."""
     ratios = []
@@ -78,6 +79,7 @@ def noise_run():
     return Simulation(s).run(None, progress=False)
 
 
+@pytest.mark.slow  # default run under 10 minutes (spectral fits: test_spectral)
 def test_noise_fastest_degree_is_3(noise_run):
     t = np.array([r["t"] for r in noise_run])
     sel = t >= 0.03
@@ -87,6 +89,7 @@ def test_noise_fastest_degree_is_3(noise_run):
     assert abs(rates[3] / float(growth_rate_theory(3, 0.5)) - 1) < 0.1, rates
 
 
+@pytest.mark.slow  # shares the noise run; area drift also in test_contact_dynamics
 def test_area_drift_100_steps(noise_run):
     assert len(noise_run) == 101
     drift = max(abs(r["area_drift"]) for r in noise_run)
