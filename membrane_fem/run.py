@@ -400,8 +400,8 @@ class Simulation:
         Back toward the nominal step (at most x1.5 per step), or with ``time.tolerance`` the
         step the error estimate asks for (err, the relative error of the step's energy change,
         is O(dt), so dt_new = 0.9 dt tol / err, within [dt / 5, 1.5 dt]), never above
-        ``time.dt_max``; with
-        the limiter, within the move limit at the current speed (so that re-solves are rare).
+        ``time.dt_max``; with the limiter, within the move limit at the current speed (so that
+        re-solves are rare).
         """
         tol = self.scene["time.tolerance"]
         grow = 1.5
