@@ -136,7 +136,8 @@ class Simulation:
             implicit=scene["bending.implicit"],
             quadrature_degree=scene["solver.quadrature_degree"],
             lagged=scene["solver.lagged_lu"],
-            refactor_iterations=scene["solver.refactor_iterations"])
+            refactor_iterations=scene["solver.refactor_iterations"],
+            assembly=scene["solver.assembly"])
         self.inversion = InversionCheck(self.mesh)
         ninv = self.inversion.count()
         if ninv:

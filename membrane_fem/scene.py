@@ -132,6 +132,10 @@ KEYS: dict[str, Key] = {
     "solver.refactor_iterations": Key(int, 8, lambda n: 1 <= n <= 50, "an integer in [1, 50]",
                                       doc="with solver.lagged_lu: refactorise after a solve "
                                           "that took more GMRES iterations than this"),
+    "solver.assembly": Key(str, "native", choices=("native", "petsc"),
+                           doc="native: blocks into dolfinx CSR, re-assembled only when the "
+                               "geometry or dt changed; petsc: dolfinx's blocked PETSc "
+                               "assembly every solve (the reference)"),
 }
 
 

@@ -29,6 +29,7 @@ from membrane_fem import _backend  # noqa: F401
 import dolfinx.fem.petsc as fpetsc
 import dolfinx.la.petsc as lapetsc
 import ufl
+from dolfinx import cpp as _cpp
 from dolfinx import fem
 from petsc4py import PETSc
 
@@ -37,6 +38,7 @@ import forms.dissipation as fd
 import forms.geometry as fg
 import forms.incompressibility as fi
 import forms.pressure as fpr
+from membrane_fem.assembly import BlockAssembler
 from membrane_fem.geometry import geometry_order, node_of_dof
 
 STOKES_PREFIX = "mf_stokes_"
@@ -123,11 +125,16 @@ class MembraneSolver:
             solve fails to converge). False: fresh LU every step (direct solve).
         refactor_iterations: GMRES iterations above which the next step refactorises (once the
             Krylov time spent since the last factorisation exceeds half of its cost).
+        assembly: ``"native"``: the matrix blocks are assembled into dolfinx CSR matrices and
+            copied into the bordered matrix (:mod:`membrane_fem.assembly`), each only when the
+            geometry or its constants changed; ``"petsc"``: dolfinx's blocked assembly into a
+            PETSc matrix every solve (the reference; the same values to round-off).
     """
 
     def __init__(self, mesh, *, gamma: float, dt: float, curvature_degree: int = 2,
                  implicit: bool = True, quadrature_degree: int = 4, kappa_b: float = 1.0,
-                 mu: float = 1.0, lagged: bool = False, refactor_iterations: int = 8) -> None:
+                 mu: float = 1.0, lagged: bool = False, refactor_iterations: int = 8,
+                 assembly: str = "native") -> None:
         self.mesh = mesh
         self.comm = mesh.comm
         self.gamma = float(gamma)
@@ -139,6 +146,8 @@ class MembraneSolver:
         self._factor_seconds = self._krylov_seconds = 0.0
         #: Counts: factorisations, Krylov iterations, solves.
         self.stats: dict[str, int] = defaultdict(int)
+        #: Work skipped because the geometry did not change (curvature updates).
+        self.reused: dict[str, int] = defaultdict(int)
         order = geometry_order(mesh)
         if order != 2:
             raise ValueError(
@@ -168,9 +177,31 @@ class MembraneSolver:
         theta = 1.0 if implicit else 0.0
         a_vk, a_kv, a_kk, L_v, L_k = fb.implicit_blocks(
             mesh, v, w, k, eta, self.kappa, self.kappa_b, self.dt_c, theta, dx)
-        a = [[fd.dissipation(v, w, n, self.mu, dx), -fi.incompressibility(lam, w, dx), a_vk],
-             [-fi.incompressibility(q, v, dx), None, None],
-             [a_kv, None, a_kk]]
+
+        def bilinear(lam, q):
+            return [[fd.dissipation(v, w, n, self.mu, dx), -fi.incompressibility(lam, w, dx),
+                     a_vk],
+                    [-fi.incompressibility(q, v, dx), None, None],
+                    [a_kv, None, a_kk]]
+
+        a = bilinear(lam, q)
+        if assembly not in ("native", "petsc"):
+            raise ValueError(f"assembly must be 'native' or 'petsc', not {assembly!r}")
+        self.assembly = assembly
+        if assembly == "native":
+            # the tension blocks with the scalar P1 space as component 0 of vector P1 (same
+            # dofmap): dolfinx's CSR assembly needs equal row and column block sizes
+            Q3 = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
+            same = (np.array_equal(Q3.dofmap.list, self.Q.dofmap.list)
+                    and Q3.dofmap.index_map.size_local == self.Q.dofmap.index_map.size_local
+                    and np.array_equal(Q3.dofmap.index_map.ghosts,
+                                       self.Q.dofmap.index_map.ghosts))
+            if not self.comm.allreduce(same, op=MPI.LAND):
+                self.assembly = "petsc"  # not expected; the PETSc path is always right
+            else:
+                a_native = bilinear(ufl.TrialFunction(Q3)[0], ufl.TestFunction(Q3)[0])
+                self._a_native = {(i, j): f for i, row in enumerate(a_native)
+                                  for j, f in enumerate(row) if f is not None}
         #: uniform divergence source s of the area-drift feedback (0: the exact constraint)
         self.area_source = fem.Constant(mesh, PETSc.ScalarType(0.0))
         L0 = -fpr.pressure_force(mesh, self.p, w, dx)
@@ -210,12 +241,35 @@ class MembraneSolver:
 
         self.A = fpetsc.create_matrix(self.a, kind="mpi")
         self.b = fpetsc.create_vector(fem.extract_function_spaces(self.L), kind="mpi")
-        self.A.zeroEntries()
-        fpetsc.assemble_matrix(self.A, self.a)
-        self.A.assemble()
         rs, re = self.A.getOwnershipRange()
+        self._row_start = rs
         self.N = self.A.getSize()[0]
         nloc = re - rs
+        self._blocks: BlockAssembler | None = None
+        if self.assembly == "native":
+            # global rows of the monolithic matrix of every local dof of each space
+            spaces = [self.V, self.Q, self.K]
+            index_sets = _cpp.la.petsc.create_index_sets(
+                [(W.dofmap.index_map, W.dofmap.index_map_bs) for W in spaces])
+            lg_rows, lg_cols = self.A.getLGMap()
+            numbering = [lg_rows.apply(iset.getIndices()).astype(np.int64)
+                         for iset in index_sets]
+            same = all(np.array_equal(lg_cols.apply(iset.getIndices()), g)
+                       for iset, g in zip(index_sets, numbering, strict=True))
+            assert same, "the blocked matrix has different row and column numberings"
+            self._blocks = BlockAssembler(self._a_native, spaces, [False, True, False],
+                                          numbering, self.mesh)
+            rows = self._blocks.rows.astype(PETSc.IntType)
+            cols = self._blocks.cols.astype(PETSc.IntType)
+            self.A.destroy()  # only its layout was needed
+            self.A = None
+        else:
+            self.A.zeroEntries()
+            fpetsc.assemble_matrix(self.A, self.a)
+            self.A.assemble()
+            ai, aj, _ = self.A.getValuesCSR()
+            rows = np.repeat(np.arange(rs, re, dtype=PETSc.IntType), np.diff(ai))
+            cols = aj.astype(PETSc.IntType)
         # Which rows of the block vector are velocity rows.
         ones = [fem.Function(self.V), fem.Function(self.Q), fem.Function(self.K)]
         ones[0].x.array[:] = 1.0
@@ -229,9 +283,6 @@ class MembraneSolver:
         counts = comm.gather(len(vel_global), root=last)
         all_vel = comm.gather(vel_global, root=last)
         self._vel_counts = counts
-        ai, aj, _ = self.A.getValuesCSR()
-        rows = np.repeat(np.arange(rs, re, dtype=PETSc.IntType), np.diff(ai))
-        cols = aj.astype(PETSc.IntType)
         # Border columns: each velocity row gets the six multiplier columns N..N+5.
         brow = np.repeat(vel_global, 6)
         bcol = np.tile(np.arange(self.N, self.N + 6, dtype=PETSc.IntType), len(vel_global))
@@ -264,11 +315,14 @@ class MembraneSolver:
         self._op = self.Aaug  # the operator of the last solve (Aaug, or Aaug + dt H)
         self._pmat = self.Aaug  # the matrix whose factorisation the KSP holds
         self._H: PETSc.Mat | None = None
+        self._curv_x: np.ndarray | None = None  # geometry and kappa of the last curvature
+        self._curv_kappa: np.ndarray | None = None
+        self._geometry_vectors: tuple | None = None
 
     def node_rows(self) -> np.ndarray:
         """Global rows of the bordered system for the velocity at every local geometry node
         (owned and ghost), shape (n_nodes, 3): where a nodal stiffness enters the matrix."""
-        rs = self.A.getOwnershipRange()[0]
+        rs = self._row_start
         own = self.V.dofmap.index_map.size_local
         f = fem.Function(self.V)
         f.x.array[: 3 * own] = rs + self.vel_rows[: 3 * own]
@@ -278,8 +332,24 @@ class MembraneSolver:
         return rows
 
     # -- per-step work --------------------------------------------------------------------
+    def _same_geometry(self) -> bool:
+        """Whether the geometry and kappa are those of the last curvature update (collective)."""
+        same = (self._curv_x is not None
+                and np.array_equal(self._curv_x, self.mesh.geometry.x)
+                and np.array_equal(self._curv_kappa, self.kappa.x.array))
+        return bool(self.comm.allreduce(same, op=MPI.LAND))
+
     def update_curvature(self) -> None:
-        """kappa^n from the current geometry (exact discrete Laplace-Beltrami of X)."""
+        """kappa^n from the current geometry (exact discrete Laplace-Beltrami of X).
+
+        Skipped when the geometry (and kappa) are those of the last update, e.g. for the second
+        solve at X^n of the extrapolated scheme; the rigid-mode columns and the bending force
+        of the geometry are then kept too.
+        """
+        if self._same_geometry():
+            self.reused["curvature"] += 1
+            return
+        self._geometry_vectors = None
         self.M.zeroEntries()
         fpetsc.assemble_matrix(self.M, self.m_form)
         self.M.assemble()
@@ -290,6 +360,8 @@ class MembraneSolver:
         self.ksp_curv.solve(self.ck, self.kappa.x.petsc_vec)
         _check(self.ksp_curv, "curvature (mass)")
         self.kappa.x.scatter_forward()
+        self._curv_x = self.mesh.geometry.x.copy()
+        self._curv_kappa = self.kappa.x.array.copy()
 
     def _rigid_columns(self) -> list[np.ndarray]:
         return [self._velocity_block(zf).getArray(readonly=True)[self.vel_rows].copy()
@@ -321,14 +393,25 @@ class MembraneSolver:
         tock = time.perf_counter()
         self.timings["curvature"] += tock - tick
         tick = tock
-        self.A.zeroEntries()
-        fpetsc.assemble_matrix(self.A, self.a)
-        self.A.assemble()
+        if self._geometry_vectors is None:  # rigid columns and bending force of X^n
+            bending = self._velocity_block(self.fb_form).copy()
+            self._geometry_vectors = (self._rigid_columns(), bending)
+        cols, bending = self._geometry_vectors
+        # one preallocated value buffer in COO order (no concatenation copies of the nnz)
+        vals = self._coo_values
+        na = self._nnz_A
+        if self._blocks is not None:
+            self._blocks.assemble(vals, parallel=self.comm.size > 1)
+        else:
+            self.A.zeroEntries()
+            fpetsc.assemble_matrix(self.A, self.a)
+            self.A.assemble()
+            vals[:na] = self.A.getValuesCSR()[2]
         with self.b.localForm() as loc:
             loc.set(0.0)
         fpetsc.assemble_vector(self.b, self.L)
         _ghost_scatter(self.b)
-        self.b.axpy(-1.0, self._velocity_block(self.fb_form))
+        self.b.axpy(-1.0, bending)
         if load is not None:
             self.load.x.array[:] = np.asarray(load).ravel()
             fpetsc.assign([self.load, *self._zero_blocks], self.zblk)
@@ -336,16 +419,11 @@ class MembraneSolver:
             self.has_load = True
         else:
             self.has_load = False
-        # Build the bordered matrix values in COO order.
-        _, _, av = self.A.getValuesCSR()
-        cols = self._rigid_columns()
+        # The border (rigid-mode columns and rows) of the bordered matrix, in COO order.
         border = np.stack(cols, axis=1).ravel()  # row-major: (velocity row, mode)
         last = self.comm.size - 1
         gathered = [self.comm.gather(c, root=last) for c in cols]
-        # one preallocated value buffer in COO order (no concatenation copies of the nnz)
-        vals = self._coo_values
-        na, nb = len(av), len(border)
-        vals[:na] = av
+        nb = len(border)
         vals[na:na + nb] = border
         if self.comm.rank == last:
             vals[na + nb:len(vals) - 6] = np.concatenate([np.concatenate(g) for g in gathered])
@@ -360,8 +438,9 @@ class MembraneSolver:
         self._H = None
         if stiffness is not None and self.comm.allreduce(len(stiffness[0]), op=MPI.SUM):
             self._H = self._coo_matrix(*stiffness)
-            op = self.Aaug.duplicate(copy=True)
-            op.axpy(float(self.dt_c.value), self._H, PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+            op = _SumOperator.make(self.Aaug, self._H, float(self.dt_c.value))
+            if not self.lagged or self._factor_due:
+                op = _SumOperator.assembled(op)  # factorised now
         tock = time.perf_counter()
         self.timings["assemble"] += tock - tick
         self._factor_and_solve(op)
@@ -412,10 +491,13 @@ class MembraneSolver:
         """Direct LU solve, or the lagged-LU GMRES solve with refactorisation on demand.
 
         ``op`` is Aaug or Aaug + dt H; a lagged solve keeps the held factorisation (of an
-        earlier step's operator, whatever its pattern) as the preconditioner of ``op``.
+        earlier step's operator, whatever its pattern) as the preconditioner of ``op``. Aaug +
+        dt H is assembled only to be factorised: the Krylov iterations of a lagged solve apply
+        it as a sum (:class:`_SumOperator`), which saves copying the matrix into the pattern
+        of the sum (0.1-0.2 s per solve at 3230 vertices).
         """
         if not self.lagged or self._factor_due:
-            self._factor(op)
+            self._factor(_SumOperator.assembled(op))
         else:
             if op is not self._op:
                 self.ksp.setOperators(op, self._pmat)
@@ -424,7 +506,8 @@ class MembraneSolver:
         tick = time.perf_counter()
         self.ksp.solve(self.baug, self.xaug)
         if self.lagged and self.ksp.getConvergedReason() <= 0:
-            self._factor(op)  # the old factorisation no longer preconditions well: refactor
+            # the old factorisation no longer preconditions well: refactor
+            self._factor(_SumOperator.assembled(op))
             tick = time.perf_counter()
             self.ksp.solve(self.baug, self.xaug)
         seconds = time.perf_counter() - tick
@@ -471,6 +554,36 @@ class MembraneSolver:
 
     def set_dt(self, dt: float) -> None:
         self.dt_c.value = dt
+
+
+class _SumOperator:
+    """The operator A + c H as a PETSc Python matrix (y = A x + c H x), not assembled."""
+
+    def __init__(self, A: PETSc.Mat, H: PETSc.Mat, c: float) -> None:
+        self.A, self.H, self.c = A, H, c
+        self._tmp = H.createVecLeft()
+
+    @classmethod
+    def make(cls, A: PETSc.Mat, H: PETSc.Mat, c: float) -> PETSc.Mat:
+        """A + c H as a Python matrix (not named ``create``: petsc4py calls that on a context)."""
+        op = PETSc.Mat().createPython(A.getSizes(), context=cls(A, H, c), comm=A.getComm())
+        op.setUp()
+        return op
+
+    @staticmethod
+    def assembled(op: PETSc.Mat) -> PETSc.Mat:
+        """``op`` itself if it is assembled, else A + c H assembled (to be factorised)."""
+        if op.getType() != PETSc.Mat.Type.PYTHON:
+            return op
+        ctx = op.getPythonContext()
+        out = ctx.A.duplicate(copy=True)
+        out.axpy(ctx.c, ctx.H, PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+        return out
+
+    def mult(self, mat: PETSc.Mat, x: PETSc.Vec, y: PETSc.Vec) -> None:
+        self.A.mult(x, y)
+        self.H.mult(x, self._tmp)
+        y.axpy(self.c, self._tmp)
 
 
 def _la_add():

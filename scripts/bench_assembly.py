@@ -1,17 +1,23 @@
 """Where a step's time goes beside the linear solve: assembly by block, curvature, bordering.
 
-On the growth scene's mesh (Gamma = 1, noise; default the paper's 3230 vertices) it times, each
-as the mean of ``--repeat`` calls on the same geometry:
+On the growth scene's mesh (Gamma = 1, noise; default the paper's 3230 vertices) it measures, for
+the two matrix assembly paths (``solver.assembly``: ``petsc``, dolfinx's blocked assembly into a
+PETSc matrix whose CSR values are copied into the bordered matrix; ``native``, each block into a
+dolfinx CSR matrix copied straight into the bordered matrix, re-assembled only when the geometry
+or its constants changed):
 
-- ``MembraneSolver.solve()`` as a whole and by phase (curvature, assembly, factorisation, solve):
-  the ratio solve() / (factorisation + solve) is the issue's "per-step time over the bare linear
-  solve" for one linearly implicit Euler step with a fresh LU;
-- the assembly of each block of the bilinear form into its own PETSc matrix, and of the square
-  velocity block into dolfinx's native CSR matrix (the cost of PETSc insertion);
-- the bordering with the six rigid modes (rigid columns, CSR extraction, COO values).
+- ``MembraneSolver.solve()`` as a whole and by phase (curvature, assembly, factorisation, solve),
+  the mean of ``--repeat`` calls each on a new geometry (a small move), with a fresh LU: the ratio
+  solve() / (factorisation + solve) is the issue's "per-step time over the bare linear solve";
+- the second solve at the same geometry with dt/2 (the extrapolated scheme's second solve at
+  X^n), where the native path re-assembles only the 1/dt block and the curvature is kept;
+- the matrix values alone, and each block by itself in PETSc and natively;
+- whole runs with lagged LU and the extrapolated scheme (``--steps`` steps, one subprocess per
+  path): wall time over factorisation plus Krylov time from status.json, the ratio that matters
+  for the fastest configuration.
 
 Writes docs/benchmarks/bench_assembly.json. Usage:
-    ./mf python scripts/bench_assembly.py [--vertices 3230] [--repeat 3]
+    ./mf python scripts/bench_assembly.py [--vertices 3230] [--repeat 3] [--steps 20]
 """
 
 from __future__ import annotations  # noqa: I001 (membrane_fem._backend first)
@@ -19,6 +25,8 @@ from __future__ import annotations  # noqa: I001 (membrane_fem._backend first)
 import argparse
 import json
 import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -41,64 +49,122 @@ def mean_seconds(f, repeat: int) -> float:
     return (time.perf_counter() - tick) / repeat
 
 
+def solver_timings(mode: str, vertices: int, n: int) -> dict:
+    """Fresh-LU solve() timings of one assembly path (new geometry each call), the second
+    solve at the same geometry, and the matrix values alone."""
+    scene = msc.load("growth", {"gamma": 1.0, "mesh.vertices": vertices, "time.t_end": 0.001,
+                                "solver.assembly": mode})
+    s = Simulation(scene).solver
+    dt = float(s.dt_c.value)
+    s.solve()  # warm-up: the first factorisation includes MUMPS' symbolic analysis
+    s.move(1e-4)
+
+    def reset():
+        for key in s.timings:
+            s.timings[key] = 0.0
+
+    reset()
+    tick = time.perf_counter()
+    for _ in range(n):
+        s.solve()
+        s.move(1e-4)
+    whole = (time.perf_counter() - tick) / n
+    phases = {k: v / n for k, v in s.timings.items()}
+    linear = phases.get("factor", 0.0) + phases.get("solve", 0.0)
+    out = {"assembly": s.assembly, "unknowns": s.N + 6, "solve_call": {
+        "seconds": whole, "phases_seconds": phases, "ratio_to_linear_solve": whole / linear}}
+    s.solve()
+    reset()
+    s.set_dt(0.5 * dt)
+    tick = time.perf_counter()
+    s.solve()  # same geometry, dt / 2
+    out["second_solve_same_geometry"] = {"seconds": time.perf_counter() - tick,
+                                         "phases_seconds": dict(s.timings)}
+    s.set_dt(dt)
+    if s._blocks is not None:
+        vals = s._coo_values
+
+        def values():
+            s._blocks.invalidate()
+            s._blocks.assemble(vals, parallel=False)
+
+        per_block = {}
+        for blk in s._blocks.blocks:
+            form, mat = blk.form, blk.mat
+
+            def one(form=form, mat=mat):
+                mat.data[:] = 0.0
+                fem.assemble_matrix(mat, form)
+
+            i, j = blk.index
+            per_block[f"{i}{j}"] = {"native_seconds": mean_seconds(one, n),
+                                    "values": blk.where.stop - blk.where.start}
+        out["blocks_native"] = per_block
+    else:
+        def values():
+            s.A.zeroEntries()
+            fpetsc.assemble_matrix(s.A, s.a)
+            s.A.assemble()
+            s._coo_values[: s._nnz_A] = s.A.getValuesCSR()[2]
+
+        blocks = {}
+        for i, row in enumerate(s.a):
+            for j, form in enumerate(row):
+                if form is None:
+                    continue
+                M = fpetsc.create_matrix(form)
+
+                def one(M=M, form=form):
+                    M.zeroEntries()
+                    fpetsc.assemble_matrix(M, form)
+                    M.assemble()
+
+                blocks[f"{i}{j}"] = {"petsc_seconds": mean_seconds(one, n),
+                                     "nonzeros": int(M.getInfo()["nz_used"])}
+                M.destroy()
+        out["blocks_petsc"] = blocks
+        out["rigid_columns_seconds"] = mean_seconds(s._rigid_columns, n)
+    out["matrix_values_seconds"] = mean_seconds(values, n)
+    return out
+
+
+def lagged_run(mode: str, vertices: int, steps: int) -> dict:
+    """A growth run with lagged LU and the extrapolated scheme; status.json's ratio."""
+    folder = ROOT / "results" / "bench_assembly" / mode
+    cmd = [sys.executable, "-m", "membrane_fem.cli", "run", "growth", "--out", str(folder),
+           "--overwrite", "--no-progress", "--set", "gamma=1", "--set", f"mesh.vertices={vertices}",
+           "--set", "time.scheme=extrapolated", "--set", "solver.lagged_lu=true",
+           "--set", f"time.t_end={steps * 0.0012}", "--set", "output.every=1000",
+           "--set", f"solver.assembly={mode}"]
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    st = json.loads((folder / "status.json").read_text())
+    t = st["timings"]
+    linear = t["factor"] + t["solve"]
+    return {"command": " ".join(cmd[1:]), "steps": st["steps"], "solves": st["solves"],
+            "wall_seconds": st["wall_seconds"], "timings": t,
+            "linear_solver": st["linear_solver"],
+            "ratio_wall_to_linear": st["wall_seconds"] / linear,
+            "ratio_solver_phases_to_linear": sum(t.get(k, 0.0) for k in
+                                                 ("curvature", "assemble", "factor", "solve"))
+            / linear}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vertices", type=int, default=3230)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=20, help="steps of the lagged-LU runs")
     ap.add_argument("--json", type=Path,
                     default=ROOT / "docs" / "benchmarks" / "bench_assembly.json")
     args = ap.parse_args()
-    scene = msc.load("growth", {"gamma": 1.0, "mesh.vertices": args.vertices,
-                                "time.t_end": 0.001})
-    s = Simulation(scene).solver
-    out: dict = {"vertices": args.vertices, "cells": s.mesh.topology.index_map(2).size_global,
-                 "unknowns": s.N + 6, "load_average_before": list(os.getloadavg())}
-
-    n = args.repeat
-    s.solve()  # warm-up: the first factorisation includes MUMPS' symbolic analysis
-    for key in s.timings:
-        s.timings[key] = 0.0
-    tick = time.perf_counter()
-    for _ in range(n):
-        s.solve()
-    whole = (time.perf_counter() - tick) / n
-    phases = {k: v / n for k, v in s.timings.items()}
-    linear = phases.get("factor", 0.0) + phases.get("solve", 0.0)
-    out["solve_call"] = {"seconds": whole, "phases_seconds": phases,
-                         "ratio_to_linear_solve": whole / linear}
-
-    def whole_matrix():
-        s.A.zeroEntries()
-        fpetsc.assemble_matrix(s.A, s.a)
-        s.A.assemble()
-
-    blocks = {}
-    for i, row in enumerate(s.a):
-        for j, form in enumerate(row):
-            if form is None:
-                continue
-            M = fpetsc.create_matrix(form)
-
-            def one(M=M, form=form):
-                M.zeroEntries()
-                fpetsc.assemble_matrix(M, form)
-                M.assemble()
-
-            blocks[f"{i}{j}"] = {"petsc_seconds": mean_seconds(one, n),
-                                 "nonzeros": int(M.getInfo()["nz_used"])}
-            M.destroy()
-    C = fem.assemble_matrix(s.a[0][0])
-
-    def native():
-        C.set_value(0.0)
-        fem.assemble_matrix(C, s.a[0][0])
-
-    blocks["00"]["native_csr_seconds"] = mean_seconds(native, n)
-    out["assembly"] = {
-        "blocked_matrix_seconds": mean_seconds(whole_matrix, n), "blocks": blocks,
-        "blocks_sum_seconds": sum(b["petsc_seconds"] for b in blocks.values()),
-        "rigid_columns_seconds": mean_seconds(s._rigid_columns, n),
-        "csr_values_seconds": mean_seconds(s.A.getValuesCSR, n)}
+    out: dict = {"vertices": args.vertices, "load_average_before": list(os.getloadavg())}
+    for mode in ("petsc", "native"):
+        out[mode] = solver_timings(mode, args.vertices, args.repeat)
+        print(mode, json.dumps(out[mode]["solve_call"]), flush=True)
+    if args.steps:
+        out["lagged_runs"] = {mode: lagged_run(mode, args.vertices, args.steps)
+                              for mode in ("petsc", "native")}
+    out["load_average_after"] = list(os.getloadavg())
     print(json.dumps(out, indent=1))
     args.json.write_text(json.dumps(out, indent=2) + "\n")
 
