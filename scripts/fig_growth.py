@@ -80,7 +80,8 @@ def main() -> int:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5.2, 4.0))
-    G = np.linspace(0.0, max(float(g) for g in args.gammas.split(",")) * 1.1, 200)
+    G = np.linspace(0.0, max([float(g) for g in args.gammas.split(",")]
+                             + [run["gamma"] for run in data["runs"]]) * 1.1, 200)
     for l in range(2, p["lmax"] + 1):
         ax.plot(G, spectral.growth_rate_theory(l, G), color=plt.cm.viridis(l / p["lmax"]),
                 lw=0.9, label=f"$\\ell={l}$" if l <= 8 else None)
