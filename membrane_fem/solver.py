@@ -9,9 +9,10 @@ the new curvature vector kappa^{n+1} (P2 or P1 vectors). The discrete system (do
     -c (grad v, grad eta) - c/dt (k, eta)                  = c/dt (grad X^n, grad eta)
     Z^T v                                                  = 0      (six rigid modes)
 
-with c = kappa_b / 2 is assembled as one PETSc AIJ matrix (dolfinx block assembly plus six
-border rows/columns for the rigid-mode multipliers mu) and factorised with MUMPS LU under the
-options prefix ``mf_stokes_``. The explicit curvature kappa^n (mass solve, prefix
+with c = kappa_b / 2 is assembled as one PETSc AIJ matrix (the blocks by native dolfinx CSR
+assembly, :mod:`membrane_fem.assembly`, or dolfinx's blocked PETSc assembly, plus six border
+rows/columns for the rigid-mode multipliers mu) and factorised with MUMPS LU under the options
+prefix ``mf_stokes_``. The explicit curvature kappa^n (mass solve, prefix
 ``mf_curvature_``) is recomputed from X^n every step so that E_b and its variation are exact.
 """
 
