@@ -52,13 +52,23 @@ def test_collapse_with_and_without_contact(tmp_path, contact_run):
     assert max(f["self_intersections"] for f in _frames(off)) > 0
 
 
-def test_implicit_contact_same_before_contact_and_holds_after(tmp_path, contact_run):
+SHORT_IMPLICIT = [*(a if a != "time.t_end=0.07" else "time.t_end=0.05" for a in SMALL),
+                  "--set", "contact.implicit=true"]
+
+
+@pytest.fixture(scope="module")
+def implicit_run(tmp_path_factory):
+    """The 412-vertex collapse to t = 0.05 with linearly implicit contact (fresh LU)."""
+    imp = tmp_path_factory.mktemp("contact") / "imp"
+    r = _cli("run", "collapse", "--out", str(imp), *SHORT_IMPLICIT)
+    assert r.returncode == 0, r.stderr
+    return imp
+
+
+def test_implicit_contact_same_before_contact_and_holds_after(implicit_run, contact_run):
     """contact.implicit: identical to the explicit load until facing sheets appear (no stiffness
     is added to an uncontacted shape), then through first contact without self-intersection."""
-    imp = tmp_path / "imp"
-    short = [a if a != "time.t_end=0.07" else "time.t_end=0.05" for a in SMALL]
-    r = _cli("run", "collapse", "--out", str(imp), *short, "--set", "contact.implicit=true")
-    assert r.returncode == 0, r.stderr
+    imp = implicit_run
     a = [row for row in _rows(contact_run / "timeseries.csv") if row["t"] <= 0.05 + 1e-12]
     b = _rows(imp / "timeseries.csv")
     first = next(i for i, row in enumerate(a) if row["contact_flagged"] > 0)
@@ -103,3 +113,21 @@ def test_stop_at_contact_ends_at_first_flag(tmp_path, contact_run):
     status = json.loads((out / "status.json").read_text())
     assert status["status"] == "finished" and status["stopped_at_contact"] is True
     assert status["t_end"] == pytest.approx(b[-1]["t"]) and b[-1]["t"] < 0.07
+
+
+def test_lagged_with_contact_stiffness_matches_direct(tmp_path, implicit_run):
+    """Implicit contact through first contact with lagged LU: the Krylov solves apply A + dt H
+    as a sum (assembled only to be factorised) and follow the fresh-LU trajectory."""
+    lag = tmp_path / "lag"
+    r = _cli("run", "collapse", "--out", str(lag), *SHORT_IMPLICIT,
+             "--set", "solver.lagged_lu=true")
+    assert r.returncode == 0, r.stderr
+    ref, got = _rows(implicit_run / "timeseries.csv"), _rows(lag / "timeseries.csv")
+    assert sum(row["contact_flagged"] > 0 for row in ref) > 5, "the run must reach contact"
+    assert [row["step"] for row in ref] == [row["step"] for row in got]
+    for key in ("E_b", "E_c", "D", "max_speed"):
+        x = np.array([row[key] for row in ref])
+        y = np.array([row[key] for row in got])
+        assert np.abs(x - y).max() <= 1e-7 * np.abs(x).max(), key
+    st = json.loads((lag / "status.json").read_text())["linear_solver"]
+    assert st["factorisations"] < st["solves"], st

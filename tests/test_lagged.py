@@ -36,24 +36,3 @@ def test_refactorises_when_iterations_grow():
     _, st = _run(lagged_lu=True, refactor_iterations=1)
     assert st["factorisations"] > 1, st
 
-
-def test_lagged_with_contact_stiffness_matches_direct():
-    """Implicit contact through first contact: the lagged Krylov solves apply A + dt H as a sum
-    (assembled only to be factorised) and follow the fresh-LU trajectory."""
-    def run(lagged):
-        s = sc.load("collapse", {"mesh.vertices": 412, "time.t_end": 0.045,
-                                 "contact.cutoff": 0.0, "contact.implicit": True,
-                                 "output.shapes": False, "solver.lagged_lu": lagged})
-        sim = Simulation(s)
-        return sim.run(None, progress=False), dict(sim.solver.stats)
-
-    ref, _ = run(False)
-    lag, st = run(True)
-    flagged = [r for r in ref if r["contact_flagged"] > 0]
-    assert flagged, "the run must reach contact"
-    assert [r["step"] for r in ref] == [r["step"] for r in lag]
-    for key in ("E_b", "E_c", "D", "max_speed"):
-        x = np.array([r[key] for r in ref])
-        y = np.array([r[key] for r in lag])
-        assert np.abs(x - y).max() <= 1e-7 * np.abs(x).max(), key
-    assert st["factorisations"] < st["solves"], st
