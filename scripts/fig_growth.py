@@ -40,6 +40,9 @@ def main() -> int:
     ap.add_argument("--preset", choices=sorted(PRESETS), default="quick")
     ap.add_argument("--gammas", default=GAMMAS)
     ap.add_argument("--ranks", type=int, default=1)
+    ap.add_argument("--t-end-scale", type=float, default=0.06,
+                    help="t_end = this / Gamma^2 (0.06: about five e-foldings of the dominant "
+                         "mode; the full preset's Gamma = 2 and 3 used 0.05, see docs)")
     ap.add_argument("--collect", action="store_true", help="only collect existing runs")
     args = ap.parse_args()
     p = PRESETS[args.preset]
@@ -50,7 +53,7 @@ def main() -> int:
                 "time.scheme=extrapolated", "initial.amplitude=1e-4", "output.every=1000",
                 f"solver.lagged_lu={str(p['lagged']).lower()}", f"initial.lmax={p['noise_lmax']}"]
         cmd = [*sweep, "run", "growth", "--gammas", args.gammas, "--out", str(out),
-               "--ranks", str(args.ranks), "--t-end-scale", "0.06"]
+               "--ranks", str(args.ranks), "--t-end-scale", str(args.t_end_scale)]
         for s in sets:
             cmd += ["--set", s]
         if subprocess.run(cmd).returncode:
