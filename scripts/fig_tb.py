@@ -7,11 +7,13 @@ Gamma, whatever A_c(Gamma) is; the fitted exponent of t_b itself is -2 only once
 dominates the Gamma dependence of ln A_c.
 
 Reads the JSON tables of ``scripts/sweep.py collect`` (``--sweeps "label=FILE;label=FILE..."``;
-the first two must be the same mesh with amplitudes ``--amplitudes A1,A2``) and writes the
-two-panel figure and a JSON of the differences.
+the first k must be the same mesh with the k amplitudes ``--amplitudes A1,...,Ak``) and writes
+the two-panel figure and a JSON of the differences of consecutive amplitudes. With three
+amplitudes it also records the prediction of the third sweep from the first two,
+t_b(A3) = t_b(A2) + [t_b(A2) - t_b(A1)] ln(A2/A3) / ln(A1/A2), against what it measured.
 
 Usage:
-    ./mf python scripts/fig_tb.py [--sweeps ...] [--amplitudes 1e-3,1e-5]
+    ./mf python scripts/fig_tb.py [--sweeps ...] [--amplitudes 1e-3,1e-5,1e-7]
 """
 
 from __future__ import annotations
@@ -27,13 +29,14 @@ ROOT = Path(__file__).resolve().parents[1]
 B = ROOT / "docs" / "benchmarks"
 DEFAULT = ";".join([f"800 vertices A = 1e-3={B / 'timescales_tb_800.json'}",
                     f"800 vertices A = 1e-5={B / 'timescales_tb_800_a1e-5.json'}",
+                    f"800 vertices A = 1e-7={B / 'timescales_tb_800_a1e-7.json'}",
                     f"3230 vertices A = 1e-3 (paper's dt)={B / 'timescales_tb_3230.json'}"])
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sweeps", default=DEFAULT)
-    ap.add_argument("--amplitudes", default="1e-3,1e-5")
+    ap.add_argument("--amplitudes", default="1e-3,1e-5,1e-7")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "timescales_tb.png")
     ap.add_argument("--json", type=Path, default=B / "timescales_tb_amplitude.json")
     args = ap.parse_args()
@@ -58,28 +61,49 @@ def main() -> None:
     ax.set_ylabel(r"$t_b / t_c$")
     ax.legend(fontsize=7)
 
-    a1, a2 = (float(a) for a in args.amplitudes.split(","))
-    (l1, t1), (l2, t2) = list(tables.items())[:2]
-    by1 = {r["gamma"]: r for r in t1["runs"] if r.get("t_b")}
-    by2 = {r["gamma"]: r for r in t2["runs"] if r.get("t_b")}
-    common = sorted(set(by1) & set(by2))
-    diff = [{"gamma": g, "t_b_1": by1[g]["t_b"], "t_b_2": by2[g]["t_b"],
-             "sigma_max": by1[g]["sigma_max"],
-             "sigma_max_delta_t_b": by1[g]["sigma_max"] * (by2[g]["t_b"] - by1[g]["t_b"])}
-            for g in common]
-    expected = math.log(a1 / a2)
-    bx.plot(common, [d["sigma_max_delta_t_b"] for d in diff], "o-", label="measured")
-    bx.axhline(expected, color="k", ls=":", label=f"ln({a1:g}/{a2:g}) = {expected:.2f}")
+    amps = [float(a) for a in args.amplitudes.split(",")]
+    same_mesh = list(tables.items())[: len(amps)]
+    by = [{r["gamma"]: r for r in t["runs"] if r.get("t_b")} for _, t in same_mesh]
+    pairs = []
+    for k in range(len(amps) - 1):
+        (l1, _), (l2, _) = same_mesh[k], same_mesh[k + 1]
+        common = sorted(set(by[k]) & set(by[k + 1]))
+        diff = [{"gamma": g, "t_b_1": by[k][g]["t_b"], "t_b_2": by[k + 1][g]["t_b"],
+                 "sigma_max": by[k][g]["sigma_max"],
+                 "sigma_max_delta_t_b": by[k][g]["sigma_max"]
+                 * (by[k + 1][g]["t_b"] - by[k][g]["t_b"])} for g in common]
+        expected = math.log(amps[k] / amps[k + 1])
+        pairs.append({"sweeps": [l1, l2], "amplitudes": amps[k: k + 2], "expected": expected,
+                      "differences": diff})
+        bx.plot(common, [d["sigma_max_delta_t_b"] for d in diff], "os"[k % 2] + "-",
+                label=f"A = {amps[k]:g} to {amps[k + 1]:g}")
+    expected = pairs[0]["expected"]
+    bx.axhline(expected, color="k", ls=":", label=f"ln 100 = {expected:.2f}"
+               if all(abs(p["expected"] - expected) < 1e-12 for p in pairs)
+               else f"ln(A1/A2) = {expected:.2f}")
     bx.set_ylim(0, 1.5 * expected)
     bx.set_xlabel(r"$\Gamma$")
-    bx.set_ylabel(r"$\sigma_{max}\,[t_b(A_2) - t_b(A_1)]$")
-    bx.set_title(f"{l2} against {l1}", fontsize=8)
+    bx.set_ylabel(r"$\sigma_{max}\,[t_b(A_{k+1}) - t_b(A_k)]$")
+    bx.set_title(same_mesh[0][0].split(" A =")[0], fontsize=8)
     bx.legend(fontsize=7)
+    prediction = None
+    if len(amps) >= 3:
+        ratio = math.log(amps[1] / amps[2]) / math.log(amps[0] / amps[1])
+        common = sorted(set(by[0]) & set(by[1]) & set(by[2]))
+        rows = [{"gamma": g, "predicted": by[1][g]["t_b"] + ratio * (by[1][g]["t_b"]
+                                                                   - by[0][g]["t_b"]),
+                 "measured": by[2][g]["t_b"]} for g in common]
+        for r in rows:
+            r["rel_error"] = r["measured"] / r["predicted"] - 1.0
+        gp = np.log([r["gamma"] for r in rows])
+        pred_fit = np.polyfit(gp, np.log([r["predicted"] for r in rows]), 1)[0] if rows else None
+        prediction = {"of": same_mesh[2][0], "from": [same_mesh[0][0], same_mesh[1][0]],
+                      "rows": rows, "predicted_exponent_on_these_gamma": pred_fit}
     fig.tight_layout()
     args.figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.figure, dpi=150)
-    out = {"sweeps": dict(sweeps), "amplitudes": [a1, a2], "expected": expected,
-           "differences": diff,
+    out = {"sweeps": dict(sweeps), "amplitudes": amps, "pairs": pairs,
+           "prediction": prediction,
            "fits": {label: table["fits"]["t_b"] for label, table in tables.items()}}
     args.json.write_text(json.dumps(out, indent=2) + "\n")
     print(json.dumps(out, indent=1))
