@@ -13,7 +13,7 @@ amplitudes it also records the prediction of the third sweep from the first two,
 t_b(A3) = t_b(A2) + [t_b(A2) - t_b(A1)] ln(A2/A3) / ln(A1/A2), against what it measured.
 
 Usage:
-    ./mf python scripts/fig_tb.py [--sweeps ...] [--amplitudes 1e-3,1e-5,1e-7]
+    ./mf python scripts/fig_tb.py [--sweeps ...] [--amplitudes 1e-3,1e-5,1e-7,1e-9]
 """
 
 from __future__ import annotations
@@ -30,13 +30,14 @@ B = ROOT / "docs" / "benchmarks"
 DEFAULT = ";".join([f"800 vertices A = 1e-3={B / 'timescales_tb_800.json'}",
                     f"800 vertices A = 1e-5={B / 'timescales_tb_800_a1e-5.json'}",
                     f"800 vertices A = 1e-7={B / 'timescales_tb_800_a1e-7.json'}",
+                    f"800 vertices A = 1e-9 (paper's dt)={B / 'timescales_tb_800_a1e-9.json'}",
                     f"3230 vertices A = 1e-3 (paper's dt)={B / 'timescales_tb_3230.json'}"])
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sweeps", default=DEFAULT)
-    ap.add_argument("--amplitudes", default="1e-3,1e-5,1e-7")
+    ap.add_argument("--amplitudes", default="1e-3,1e-5,1e-7,1e-9")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "timescales_tb.png")
     ap.add_argument("--json", type=Path, default=B / "timescales_tb_amplitude.json")
     args = ap.parse_args()
@@ -48,7 +49,7 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(9, 3.6))
-    for (label, table), marker in zip(tables.items(), "osd^v", strict=False):
+    for (label, table), marker in zip(tables.items(), "osd^vp", strict=False):
         pts = sorted((r["gamma"], r["t_b"]) for r in table["runs"] if r.get("t_b"))
         g, t = np.array(pts).T
         fit = table["fits"]["t_b"]
@@ -75,7 +76,7 @@ def main() -> None:
         expected = math.log(amps[k] / amps[k + 1])
         pairs.append({"sweeps": [l1, l2], "amplitudes": amps[k: k + 2], "expected": expected,
                       "differences": diff})
-        bx.plot(common, [d["sigma_max_delta_t_b"] for d in diff], "os"[k % 2] + "-",
+        bx.plot(common, [d["sigma_max_delta_t_b"] for d in diff], "osd^"[k % 4] + "-",
                 label=f"A = {amps[k]:g} to {amps[k + 1]:g}")
     expected = pairs[0]["expected"]
     bx.axhline(expected, color="k", ls=":", label=f"ln 100 = {expected:.2f}"
