@@ -50,7 +50,7 @@ class _Block:
     where: slice  # its slice of the value buffer
     constants: list  # the form's constants (their values are part of the key)
     static: bool  # no coefficients: the geometry and the constants determine the values
-    key: tuple | None = None  # geometry version and constant values of the buffer's values
+    key: tuple | None = None  # constant values of the buffer's values (with self._geometry)
 
 
 class BlockAssembler:
@@ -124,30 +124,34 @@ class BlockAssembler:
         self.cols = np.concatenate(cols)
         self.size = offset
         self._geometry = None  # the geometry of the cached blocks
-        self._version = 0
         #: Blocks assembled and blocks skipped (cache hits) so far.
         self.counts = {"assembled": 0, "skipped": 0}
 
-    def _geometry_version(self) -> int:
-        x = self.mesh.geometry.x
-        changed = self._geometry is None or not np.array_equal(self._geometry, x)
-        if self.mesh.comm.allreduce(changed, op=MPI.LOR):  # collective: assembly scatters
-            self._geometry = x.copy()
-            self._version += 1
-        return self._version
-
     def assemble(self, out: np.ndarray, *, parallel: bool) -> None:
         """Write every block's values into its slice of ``out`` (re-assembling what changed).
+
+        Collective: which blocks are re-assembled is decided jointly (one allreduce), so all
+        ranks take part in the same ghost scatters even if a rank's own geometry or constants
+        did not change.
 
         Args:
             out: The value buffer (at least :attr:`size` long); slices of blocks that did not
                 change keep their values, so the same buffer must be passed every time.
             parallel: Accumulate ghost rows into their owners (more than one rank).
         """
-        version = self._geometry_version()
-        for blk in self.blocks:
-            key = (version, *(np.asarray(k.value).tobytes() for k in blk.constants))
-            if blk.static and blk.key == key:
+        x = self.mesh.geometry.x
+        moved = self._geometry is None or not np.array_equal(self._geometry, x)
+        keys = [tuple(np.asarray(k.value).tobytes() for k in blk.constants)
+                for blk in self.blocks]
+        local = np.array([moved] + [not (blk.static and blk.key == key)
+                                    for blk, key in zip(self.blocks, keys, strict=True)],
+                         dtype=np.int32)
+        flags = np.empty_like(local)
+        self.mesh.comm.Allreduce(local, flags, op=MPI.MAX)
+        if flags[0]:
+            self._geometry = x.copy()
+        for blk, key, redo in zip(self.blocks, keys, flags[1:], strict=True):
+            if not (redo or flags[0]):
                 self.counts["skipped"] += 1
                 continue
             mat = blk.mat
@@ -160,6 +164,7 @@ class BlockAssembler:
             self.counts["assembled"] += 1
 
     def invalidate(self) -> None:
-        """Forget the cached blocks (the next :meth:`assemble` re-assembles all)."""
+        """Forget the cached blocks (the next :meth:`assemble` re-assembles all). Call it on
+        every rank."""
         for blk in self.blocks:
             blk.key = None

@@ -504,6 +504,8 @@ class MembraneSolver:
                 self.ksp.setOperators(op, self._pmat)
                 self._op = op
             self.ksp.getPC().setReusePreconditioner(True)
+            if op.getType() == PETSc.Mat.Type.PYTHON:
+                self.stats["unassembled_sum_solves"] += 1
         tick = time.perf_counter()
         self.ksp.solve(self.baug, self.xaug)
         if self.lagged and self.ksp.getConvergedReason() <= 0:

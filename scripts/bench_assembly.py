@@ -86,7 +86,7 @@ def solver_timings(mode: str, vertices: int, n: int) -> dict:
 
         def values():
             s._blocks.invalidate()
-            s._blocks.assemble(vals, parallel=False)
+            s._blocks.assemble(vals, parallel=s.comm.size > 1)
 
         per_block = {}
         for blk in s._blocks.blocks:

@@ -8,6 +8,7 @@ import pytest
 
 from membrane_fem import scene as sc
 from membrane_fem.run import Simulation
+from membrane_fem.solver import MembraneSolver
 
 
 def _solver(assembly: str, **scene):
@@ -18,8 +19,12 @@ def _solver(assembly: str, **scene):
     return Simulation(s).solver
 
 
-def _fields(s) -> np.ndarray:
-    return np.concatenate([s.v.x.array, s.lam.x.array, s.kappa_new.x.array])
+def _fields(s) -> list[np.ndarray]:
+    return [s.v.x.array.copy(), s.lam.x.array.copy(), s.kappa_new.x.array.copy()]
+
+
+def _close(a: list[np.ndarray], b: list[np.ndarray], rtol: float) -> bool:
+    return all(np.abs(x - y).max() <= rtol * np.abs(x).max() for x, y in zip(a, b, strict=True))
 
 
 def _sequence(s) -> list[np.ndarray]:
@@ -45,8 +50,28 @@ def test_native_equals_petsc(implicit):
     got = _sequence(nat)
     for a, b in zip(ref, got, strict=True):
         # the same values in the same matrix (summation order of the element kernels is the
-        # same): equal to round-off of the factorisation at most
-        assert np.abs(a - b).max() <= 1e-12 * np.abs(a).max()
+        # same): equal to round-off of the factorisation at most, field by field
+        assert _close(a, b, 1e-12)
+
+
+def test_cached_solve_equals_a_fresh_solver():
+    """The caches (blocks, curvature, rigid columns, bending force) against a new solver on the
+    same moved geometry, which has no cache (both paths share the curvature caches, so the
+    native-against-PETSc test alone would not see a stale one)."""
+    s = _solver("native")
+    dt = float(s.dt_c.value)
+    s.solve()
+    s.move(dt)
+    s.set_dt(0.5 * dt)
+    s.solve()  # the moved geometry, everything recomputed
+    s.set_dt(dt)
+    s.solve()  # the same geometry again: blocks, curvature and vectors from the cache
+    cached = _fields(s)
+    fresh = MembraneSolver(s.mesh, gamma=s.gamma, dt=dt)
+    fresh.area_source.value = s.area_source.value
+    fresh.solve()
+    assert s.reused["curvature"] >= 1
+    assert _close(_fields(fresh), cached, 1e-12)
 
 
 def test_reassembles_only_what_changed():

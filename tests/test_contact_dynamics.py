@@ -131,3 +131,4 @@ def test_lagged_with_contact_stiffness_matches_direct(tmp_path, implicit_run):
         assert np.abs(x - y).max() <= 1e-7 * np.abs(x).max(), key
     st = json.loads((lag / "status.json").read_text())["linear_solver"]
     assert st["factorisations"] < st["solves"], st
+    assert st["unassembled_sum_solves"] > 0, st  # Krylov on A + dt H as a sum
