@@ -20,13 +20,17 @@ def _frames(path):
                 for r in csv.DictReader(f)]
 
 
+def _collapse(tmp_path_factory, name: str, args: list[str]):
+    out = tmp_path_factory.mktemp("contact") / name
+    r = _cli("run", "collapse", "--out", str(out), *args)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
 @pytest.fixture(scope="module")
 def contact_run(tmp_path_factory):
     """The 412-vertex collapse to t = 0.07 with (explicit) contact."""
-    on = tmp_path_factory.mktemp("contact") / "on"
-    r = _cli("run", "collapse", "--out", str(on), *SMALL)
-    assert r.returncode == 0, r.stderr
-    return on
+    return _collapse(tmp_path_factory, "on", SMALL)
 
 
 def test_collapse_with_and_without_contact(tmp_path, contact_run):
@@ -59,10 +63,7 @@ SHORT_IMPLICIT = [*(a if a != "time.t_end=0.07" else "time.t_end=0.05" for a in 
 @pytest.fixture(scope="module")
 def implicit_run(tmp_path_factory):
     """The 412-vertex collapse to t = 0.05 with linearly implicit contact (fresh LU)."""
-    imp = tmp_path_factory.mktemp("contact") / "imp"
-    r = _cli("run", "collapse", "--out", str(imp), *SHORT_IMPLICIT)
-    assert r.returncode == 0, r.stderr
-    return imp
+    return _collapse(tmp_path_factory, "imp", SHORT_IMPLICIT)
 
 
 def test_implicit_contact_same_before_contact_and_holds_after(implicit_run, contact_run):
