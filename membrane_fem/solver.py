@@ -319,6 +319,7 @@ class MembraneSolver:
         self._curv_x: np.ndarray | None = None  # geometry and kappa of the last curvature
         self._curv_kappa: np.ndarray | None = None
         self._geometry_vectors: tuple | None = None
+        self._bending = self.b.duplicate()  # the bending force of X^n (a block vector)
 
     def node_rows(self) -> np.ndarray:
         """Global rows of the bordered system for the velocity at every local geometry node
@@ -395,8 +396,8 @@ class MembraneSolver:
         self.timings["curvature"] += tock - tick
         tick = tock
         if self._geometry_vectors is None:  # rigid columns and bending force of X^n
-            bending = self._velocity_block(self.fb_form).copy()
-            self._geometry_vectors = (self._rigid_columns(), bending)
+            self._velocity_block(self.fb_form).copy(self._bending)
+            self._geometry_vectors = (self._rigid_columns(), self._bending)
         cols, bending = self._geometry_vectors
         # one preallocated value buffer in COO order (no concatenation copies of the nnz)
         vals = self._coo_values

@@ -24,6 +24,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from sweep import power_law  # scripts/ is the script's own directory
 
 ROOT = Path(__file__).resolve().parents[1]
 B = ROOT / "docs" / "benchmarks"
@@ -96,8 +97,8 @@ def main() -> None:
                  "measured": by[2][g]["t_b"]} for g in common]
         for r in rows:
             r["rel_error"] = r["measured"] / r["predicted"] - 1.0
-        gp = np.log([r["gamma"] for r in rows])
-        pred_fit = np.polyfit(gp, np.log([r["predicted"] for r in rows]), 1)[0] if rows else None
+        fit = power_law([r["gamma"] for r in rows], [r["predicted"] for r in rows])
+        pred_fit = None if fit is None else fit["exponent"]
         prediction = {"of": same_mesh[2][0], "from": [same_mesh[0][0], same_mesh[1][0]],
                       "rows": rows, "predicted_exponent_on_these_gamma": pred_fit}
     fig.tight_layout()
