@@ -50,6 +50,10 @@ QUALITY_WARNING = 0.3
 #: The area-drift feedback acts only on a relative drift above this: below it the correction
 #: would mostly feed round-off (partition-dependent at 1e-15 / dt) back into the velocity.
 AREA_FEEDBACK_DEADBAND = 1e-6
+#: Round-off of the free energy F relative to max(|F|, 1), as the error control sees it: F of
+#: one shape translated rigidly by 1e-9..1e-3 R (F is translation invariant) scatters by up to
+#: ~1e-14 relative (docs/formulation.md); the error estimate is unresolved below 10x that.
+ENERGY_ROUNDOFF = 1e-13
 
 log = get_logger()
 
@@ -190,6 +194,7 @@ class Simulation:
         self.redistribution_rejected = 0
         self.extrapolation_rejected = 0
         self.steps_rejected = 0  # by the error control (time.tolerance)
+        self.steps_unresolved = 0  # accepted with an estimate below round-off (ENERGY_ROUNDOFF)
         self.stopped_at_contact = False  # time.stop_at_contact ended the run
         self.step_error = 0.0
         self._quality_warned = False
@@ -359,6 +364,12 @@ class Simulation:
         follow mesh-scale modes, which relax stiffly (each linearly implicit solve damps them
         whatever dt) but dominate the largest node displacement: measured on the 412-vertex
         collapse, a displacement-based estimate kept dt shrinking to 1e-5 at err ~ 0.05.
+
+        Returns NaN when the step's energy change is too small for the estimate to resolve the
+        tolerance (``time.tolerance * |F_H - F^n|`` at most :data:`ENERGY_ROUNDOFF` relative to
+        F): at noise amplitudes A <~ 1e-6 the energy changes are O(A^2) relative, a few ulps
+        of F, and the ratio is quantised round-off. Such a step is accepted and the next one
+        goes back toward ``time.dt`` (:meth:`next_dt`), as fixed steps would.
         """
         x = self.mesh.geometry.x
         x_now = x.copy()
@@ -368,8 +379,9 @@ class Simulation:
         f_h = self.free_energy()
         x[:] = x_now
         drop = abs(f_h - f0)
-        if drop <= 1e-14 * max(abs(f0), 1.0):
-            return 0.0
+        noise = ENERGY_ROUNDOFF * max(abs(f0), abs(f_e), abs(f_h), 1.0)
+        if self.scene["time.tolerance"] * drop <= noise:
+            return math.nan  # unresolved: an error of tol * drop would be round-off
         return abs(f_e - f_h) / drop
 
     def trial_advance(self, step: int, t: float, dt: float) -> np.ndarray | None:
@@ -393,6 +405,9 @@ class Simulation:
             f.x.array[:] = a
         (s.has_load, s._H, s.mu_rigid, dt_c, source, self.contact_result) = state
         s.dt_c.value, s.area_source.value = dt_c, source
+        if math.isnan(self.step_error):  # unresolved (round-off): accepted
+            self.steps_unresolved += 1
+            return x_next
         return x_next if self.step_error <= self.scene["time.tolerance"] else None
 
     def next_dt(self, dt: float, max_speed: float) -> float:
@@ -408,7 +423,10 @@ class Simulation:
         grow = 1.5
         if tol:
             err = self.step_error
-            grow = 1.5 if err == 0.0 else min(1.5, max(0.2, 0.9 * tol / err))
+            if math.isnan(err):  # unresolved: the nominal step, as fixed steps (from below at
+                grow = min(1.5, self.dt / dt)  # most x1.5 per step)
+            else:
+                grow = 1.5 if err == 0.0 else min(1.5, max(0.2, 0.9 * tol / err))
         dt = min(self.scene["time.dt_max"], grow * dt)
         if self.scene["time.adaptive"] and max_speed > 0:
             dt = min(dt, 0.95 * self.scene["time.max_move"] / max_speed)
@@ -644,6 +662,7 @@ class Simulation:
                           redistribution_rejected=self.redistribution_rejected,
                           extrapolation_rejected=self.extrapolation_rejected,
                           steps_rejected=self.steps_rejected,
+                          steps_unresolved=self.steps_unresolved,
                           stopped_at_contact=self.stopped_at_contact,
                           timings=dict(self.solver.timings),
                           linear_solver=dict(self.solver.stats))

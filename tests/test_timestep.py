@@ -68,3 +68,35 @@ def test_step_follows_the_tolerance(controlled):
     # one in docs/formulation.md) drives dt to its floor at both tolerances (ratio ~1), and an
     # err ~ dt^2 estimate gives sqrt(2) = 1.41: both fail the band
     assert 1.6 < ratio < 2.5, mean_dt
+
+
+def test_roundoff_estimate_is_unresolved_not_rejected():
+    """From noise of amplitude 1e-7 a step's energy change is a few ulps of F. The estimate is
+    then round-off: before ENERGY_ROUNDOFF it rejected 21 of 73 trials and took 52 steps to
+    t = 0.024 (800 vertices, measured). Now such steps are accepted as unresolved and take the
+    nominal dt. The floor itself must sit above F's round-off: F is translation invariant, and
+    a translated shape's F differs by < 2e-14 relative (measured up to 1.55e-14 on 3230)."""
+    from membrane_fem.run import ENERGY_ROUNDOFF, Simulation
+
+    s = sc.load({"gamma": 1.0, "mesh": {"vertices": 800},
+                 "initial": {"kind": "noise", "amplitude": 1e-7, "seed": 1},
+                 "contact": {"enabled": False},
+                 "time": {"dt": 1.2e-3, "t_end": 0.024, "scheme": "extrapolated",
+                          "tolerance": 0.1},
+                 "output": {"shapes": False}})
+    sim = Simulation(s)
+    rows = sim.run(None, progress=False)
+    err = np.array([r["step_error"] for r in rows[:-1]])
+    assert np.isnan(err).sum() == sim.steps_unresolved >= 5, err
+    assert sim.steps_rejected <= 2 and len(rows) <= 25, (sim.steps_rejected, len(rows))
+    dt = np.array([r["dt"] for r in rows[:-2]])
+    after = np.flatnonzero(np.isnan(err[:-2]))[:-1] + 1  # steps that follow an unresolved one
+    assert np.all(dt[after] <= 1.2e-3 * (1 + 1e-12)), dt  # blind: not above the nominal step
+
+    x = sim.mesh.geometry.x
+    x0 = x.copy()
+    f0 = sim.free_energy()
+    for shift in (1e-9, 1e-6, 1e-3):
+        x[:] = x0 + shift * np.array([1.0, -0.7, 0.3])
+        assert abs(sim.free_energy() - f0) <= 0.2 * ENERGY_ROUNDOFF * abs(f0), shift
+    x[:] = x0
