@@ -81,6 +81,12 @@ def run(args) -> int:
     return worst
 
 
+#: The t_s detector's threshold (fraction of the peak bending power) and running-median window
+#: (rows): ``collect`` refits the smoothing duration for each pair (the default is 0.05, 9).
+SMOOTHING_FRACTIONS = (0.03, 0.05, 0.1)
+SMOOTHING_WINDOWS = (5, 9, 15)
+
+
 def power_law(x: list[float], y: list[float]) -> dict | None:
     """Least-squares slope of log y against log x with its standard error."""
     if len(x) < 3:
@@ -132,6 +138,21 @@ def collect(args) -> int:
     for key in ("t_b", "smoothing_duration", "folding_duration"):
         pts = [(r["gamma"], r[key]) for r in rows if r.get(key)]
         fits[key] = power_law([p[0] for p in pts], [p[1] for p in pts])
+    # the t_s detector's two choices (docs/analysis.md): the exponent of t_s - t_b for each
+    sensitivity = []
+    series = {r["gamma"]: analysis.read_timeseries(r["folder"]) for r in rows
+              if r.get("t_b") is not None}
+    for fraction in SMOOTHING_FRACTIONS:
+        for window in SMOOTHING_WINDOWS:
+            pts = []
+            for g, ts in series.items():
+                reg = analysis.regimes(ts, fraction=fraction, window=window)
+                if reg["smoothing_duration"]:
+                    pts.append((g, reg["smoothing_duration"]))
+            fit = power_law([p[0] for p in pts], [p[1] for p in pts])
+            sensitivity.append({"fraction": fraction, "window": window, "fit": fit,
+                                "durations": dict(pts)})
+    fits["smoothing_duration_sensitivity"] = sensitivity
     out = {"runs": rows, "fits": fits}
     text = json.dumps(out, indent=2)
     if args.json:

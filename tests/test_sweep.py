@@ -31,6 +31,9 @@ def test_sweep_runs_skips_and_collects(tmp_path):
     table = tmp_path / "table.json"
     r = _sweep("collect", str(out), "--json", str(table))
     assert r.returncode == 0, r.stderr
-    runs = json.loads(table.read_text())["runs"]
+    collected = json.loads(table.read_text())
+    runs = collected["runs"]
+    # no contact in a growth run: every refit of the smoothing duration is empty
+    assert [x["fit"] for x in collected["fits"]["smoothing_duration_sensitivity"]] == [None] * 9
     assert [x["gamma"] for x in runs] == [1.0, 2.0]
     assert set(runs[0]["growth_rates"]) == {"2", "3", "4"}
