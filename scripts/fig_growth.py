@@ -43,10 +43,14 @@ def main() -> int:
     ap.add_argument("--t-end-scale", type=float, default=0.06,
                     help="t_end = this / Gamma^2 (0.06: about five e-foldings of the dominant "
                          "mode; the full preset's Gamma = 2 and 3 used 0.05, see docs)")
+    ap.add_argument("--dt-scale", type=float, default=1.0,
+                    help="dt = this x the paper's 0.0012 / Gamma^2 (a time-error check; runs, "
+                         "table and figure get a _dt<scale> suffix unless it is 1)")
     ap.add_argument("--collect", action="store_true", help="only collect existing runs")
     args = ap.parse_args()
     p = PRESETS[args.preset]
-    out = ROOT / "results" / f"growth_{args.preset}"
+    name = args.preset + ("" if args.dt_scale == 1.0 else f"_dt{args.dt_scale:g}")
+    out = ROOT / "results" / f"growth_{name}"
     sweep = [sys.executable, str(ROOT / "scripts" / "sweep.py")]
     if not args.collect:
         sets = [f"mesh.vertices={p['vertices']}", f"analysis.spectrum_lmax={p['lmax']}",
@@ -54,11 +58,12 @@ def main() -> int:
                 f"solver.lagged_lu={str(p['lagged']).lower()}", f"initial.lmax={p['noise_lmax']}"]
         cmd = [*sweep, "run", "growth", "--gammas", args.gammas, "--out", str(out),
                "--ranks", str(args.ranks), "--t-end-scale", str(args.t_end_scale)]
+        cmd += ["--dt-scale", f"{args.dt_scale:g}"]
         for s in sets:
             cmd += ["--set", s]
         if subprocess.run(cmd).returncode:
             print("some runs failed; collecting the others", file=sys.stderr)
-    table = ROOT / "docs" / "benchmarks" / f"growth_rates_{args.preset}.json"
+    table = ROOT / "docs" / "benchmarks" / f"growth_rates_{name}.json"
     subprocess.run([*sweep, "collect", str(out), "--json", str(table)], check=True,
                    stdout=subprocess.DEVNULL)
     data = json.loads(table.read_text())
@@ -100,7 +105,7 @@ def main() -> int:
     ax.set_ylabel(r"$\sigma_\ell\, t_c$")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(ROOT / "docs" / "figures" / f"growth_rates_{args.preset}.png", dpi=130)
+    fig.savefig(ROOT / "docs" / "figures" / f"growth_rates_{name}.png", dpi=130)
     return 0
 
 

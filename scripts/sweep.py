@@ -1,13 +1,13 @@
 """Sweeps over Gamma: one run folder per value, resumable, usable as a cluster job array.
 
     ./mf python scripts/sweep.py run SCENE --gammas 0.5,1,1.5,2,3 --out DIR [--ranks N]
-        [--index I] [--t-end-scale T] [--set key=value ...]
+        [--index I] [--t-end-scale T] [--dt-scale S] [--set key=value ...]
     ./mf python scripts/sweep.py collect DIR [--json FILE] [--figure FILE.png]
 
 ``run`` starts (or resumes) ``DIR/gamma_<G>`` for each Gamma, or only the I-th with
 ``--index`` (e.g. ``--index $SLURM_ARRAY_TASK_ID``), each as ``mpiexec -n N membrane-fem run``
 (one process with N = 1). A finished folder is skipped, a folder with a checkpoint is resumed.
-The step is the paper's dt = 0.0012 / Gamma^2 and, with ``--t-end-scale T``, the end time
+The step is S times the paper's dt = 0.0012 / Gamma^2 (S = 1), with ``--t-end-scale T`` the end time
 T / Gamma^2 (the buckling time scale), unless ``--set`` gives them.
 
 ``collect`` reads every ``gamma_*`` folder: status, t_b, t_s and the smoothing duration, and
@@ -44,7 +44,7 @@ def status_of(folder: Path) -> str:
 
 
 def command(scene: str, gamma: float, folder: Path, ranks: int, sets: list[str],
-            t_end_scale: float | None) -> list[str]:
+            t_end_scale: float | None, dt_scale: float = 1.0) -> list[str]:
     exe = Path(sys.executable).parent
     base = [str(exe / "membrane-fem")]
     if ranks > 1:
@@ -56,7 +56,7 @@ def command(scene: str, gamma: float, folder: Path, ranks: int, sets: list[str],
     given = {s.split("=", 1)[0] for s in sets}
     extra = [f"gamma={gamma:g}"]
     if "time.dt" not in given:
-        extra.append(f"time.dt={0.0012 / gamma**2:.6g}")
+        extra.append(f"time.dt={dt_scale * 0.0012 / gamma**2:.6g}")
     if t_end_scale and "time.t_end" not in given:
         extra.append(f"time.t_end={t_end_scale / gamma**2:.6g}")
     args = [*base, "run", scene, "--out", str(folder), "--overwrite", "--no-progress"]
@@ -75,7 +75,8 @@ def run(args) -> int:
         if status_of(folder) == "finished":
             print(f"Gamma = {g:g}: finished, skipped ({folder})", flush=True)
             continue
-        cmd = command(args.scene, g, folder, args.ranks, args.set, args.t_end_scale)
+        cmd = command(args.scene, g, folder, args.ranks, args.set, args.t_end_scale,
+                      args.dt_scale)
         print(f"Gamma = {g:g}: {' '.join(cmd)}", flush=True)
         worst = max(worst, subprocess.run(cmd).returncode)
     return worst
@@ -197,6 +198,8 @@ def main() -> int:
     r.add_argument("--ranks", type=int, default=1)
     r.add_argument("--index", type=int, default=None)
     r.add_argument("--t-end-scale", type=float, default=None)
+    r.add_argument("--dt-scale", type=float, default=1.0,
+                   help="time.dt = this x the paper's 0.0012 / Gamma^2 (unless --set time.dt)")
     r.add_argument("--set", action="append", default=[])
     c = sub.add_parser("collect")
     c.add_argument("out", type=Path)

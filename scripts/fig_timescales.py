@@ -1,0 +1,92 @@
+"""The paper's Fig. 5: buckling and smoothing times against Gamma with fitted exponents.
+
+Reads tables of ``scripts/sweep.py collect``: ``--tb`` for t_b (a sweep that stops at first
+contact, from small noise) and ``--ts`` for the smoothing duration t_s - t_b (a sweep run past
+the end of smoothing). For t_s the bars span the values of the nine detector choices that
+``collect`` refits (threshold 3/5/10% of the peak bending power, running median of 5/9/15 rows;
+the points use the default 5%, 9 rows), and the summary gives the range of fitted exponents
+over those choices next to the default fit's standard error. The paper's laws (t_b ~ Gamma^-2,
+t_s ~ Gamma^-1.48) are drawn through the geometric mean of our points, for the slope only.
+The folding time is not drawn: no run here reaches the end of folding (docs/analysis.md).
+
+Usage:
+    ./mf python scripts/fig_timescales.py \\
+        [--tb docs/benchmarks/timescales_tb_800_a1e-7.json] \\
+        [--ts docs/benchmarks/timescales_ts_800.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+B = ROOT / "docs" / "benchmarks"
+PAPER = {"t_b": -2.0, "smoothing_duration": -1.48}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tb", type=Path, default=B / "timescales_tb_800_a1e-7.json")
+    ap.add_argument("--ts", type=Path, default=B / "timescales_ts_800.json")
+    ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "timescales.png")
+    ap.add_argument("--json", type=Path, default=B / "timescales.json")
+    args = ap.parse_args()
+    tb, ts = json.loads(args.tb.read_text()), json.loads(args.ts.read_text())
+    summary = {"t_b": {"source": str(args.tb.relative_to(ROOT)) if args.tb.is_relative_to(ROOT)
+                       else str(args.tb), "fit": tb["fits"]["t_b"], "paper": PAPER["t_b"],
+                       "points": {r["gamma"]: r["t_b"] for r in tb["runs"] if r.get("t_b")}}}
+    sens = ts["fits"]["smoothing_duration_sensitivity"]
+    exps = [s["fit"]["exponent"] for s in sens if s["fit"] and s["fit"]["points"] >= 5]
+    spread: dict[float, list[float]] = {}
+    for s in sens:
+        for g, d in s["durations"].items():
+            spread.setdefault(float(g), []).append(d)
+    summary["smoothing_duration"] = {
+        "source": str(args.ts.relative_to(ROOT)) if args.ts.is_relative_to(ROOT) else str(args.ts),
+        "fit": ts["fits"]["smoothing_duration"], "paper": PAPER["smoothing_duration"],
+        "points": {r["gamma"]: r["smoothing_duration"] for r in ts["runs"]
+                   if r.get("smoothing_duration")},
+        "detector_range": {g: [min(v), max(v)] for g, v in sorted(spread.items())},
+        "exponent_range_over_detectors": [min(exps), max(exps)] if exps else None,
+        "detectors_with_5_points": len(exps)}
+    args.json.write_text(json.dumps(summary, indent=2) + "\n")
+    print(json.dumps(summary, indent=1))
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.0, 3.8))
+    for key, marker, label in (("t_b", "o", "$t_b$"), ("smoothing_duration", "s", "$t_s$")):
+        s = summary[key]
+        g = np.array(sorted(s["points"]))
+        y = np.array([s["points"][x] for x in g])
+        if key == "smoothing_duration":
+            lo = np.array([s["detector_range"][x][0] for x in g])
+            hi = np.array([s["detector_range"][x][1] for x in g])
+            ax.errorbar(g, y, yerr=[y - lo, hi - y], fmt=marker, ms=5, capsize=2, label=label)
+        else:
+            ax.loglog(g, y, marker, ms=5, label=label)
+        f = s["fit"]
+        if f:
+            ax.loglog(g, f["prefactor"] * g ** f["exponent"], "--", lw=1,
+                      label=f"fit $\\Gamma^{{{f['exponent']:.2f}\\pm{f['stderr']:.2f}}}$")
+        mid = np.exp(np.mean(np.log(g))), np.exp(np.mean(np.log(y)))
+        ax.loglog(g, mid[1] * (g / mid[0]) ** s["paper"], ":", color="0.4", lw=1,
+                  label=f"paper $\\Gamma^{{{s['paper']:g}}}$")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(r"$\Gamma$")
+    ax.set_ylabel(r"$t / t_c$")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(args.figure, dpi=130)
+
+
+if __name__ == "__main__":
+    main()
