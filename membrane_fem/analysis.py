@@ -10,6 +10,10 @@ Definitions (docs/analysis.md):
   ``fraction`` of its largest value after that peak until the end of the run (for at least
   ``window`` rows). Smoothing releases the stored bending energy in spikes; in
   folding E_b decays slowly. None if the run ends before that.
+- ``t_cup`` (end of smoothing, shape detector): the first frame after the most asymmetric one
+  since t_b at which the shape is an axisymmetric cup, i.e. the two principal moments perpendicular to the symmetry axis differ
+  by at most ``CUP_SPREAD`` (2%) of their mean (the paper: "at the end of the smoothing stage,
+  the membrane approaches an axisymmetric cup shape").
 - the power budget's closure: max |residual| / max D over the run.
 
 Units: time in t_c, energies in kappa_b, powers in kappa_b / t_c.
@@ -21,6 +25,11 @@ import csv
 from pathlib import Path
 
 import numpy as np
+
+#: :func:`cup_time`: largest relative spread of the two perpendicular principal moments of an
+#: axisymmetric cup. The meshed spheres have 0.003 (800 vertices); the Gamma = 0.75 and 1 cups
+#: of docs/analysis.md reach 0.016 - 0.018 and then settle at 0.008.
+CUP_SPREAD = 0.02
 
 
 def read_timeseries(folder: str | Path) -> dict[str, np.ndarray]:
@@ -86,13 +95,29 @@ def regimes(ts: dict[str, np.ndarray], **smoothing) -> dict[str, float | None]:
             "t_last": float(ts["t"][-1])}
 
 
-def symmetry_axis(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Centroid of the nodes and the principal axis whose moment differs most from the other
-    two (the axis of a cup, a discocyte or a stomatocyte)."""
+def _principal(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Centroid, principal second moments w and axes v of the nodes, and the index of the
+    moment that differs most from the other two (the symmetry axis)."""
     c = x.mean(axis=0)
     w, v = np.linalg.eigh((x - c).T @ (x - c) / len(x))
     gaps = [abs(w[k] - np.mean(np.delete(w, k))) for k in range(3)]
-    return c, v[:, int(np.argmax(gaps))]
+    return c, w, v, int(np.argmax(gaps))
+
+
+def symmetry_axis(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centroid of the nodes and the principal axis whose moment differs most from the other
+    two (the axis of a cup, a discocyte or a stomatocyte)."""
+    c, _, v, k = _principal(x)
+    return c, v[:, k]
+
+
+def moment_spread(x: np.ndarray) -> float:
+    """|w_1 - w_2| / mean(w_1, w_2) of the two principal second moments of the nodes
+    perpendicular to :func:`symmetry_axis`: 0 for a surface of revolution (an axisymmetric
+    cup, discocyte or stomatocyte), ~1e-3 for the meshed sphere."""
+    _, w, _, k = _principal(x)
+    o = np.delete(w, k)
+    return float(abs(o[0] - o[1]) / o.mean())
 
 
 def neck_radius(x: np.ndarray, *, bin_width: float | None = None) -> dict[str, float] | None:
@@ -153,7 +178,7 @@ def neck_series(folder: str | Path) -> dict[str, np.ndarray]:
     (NaN where :func:`neck_radius` finds no single open end) and ``h``, the mean edge length of
     the frame's corner triangles (the mesh resolution)."""
     files = sorted((Path(folder) / "frames").glob("[0-9]*.npz"))
-    t, r, h = [], [], []
+    t, r, h, spread = [], [], [], []
     for f in files:
         with np.load(f) as d:
             x, cells, tt = d["x"], d["cells"], float(d["t"])
@@ -163,7 +188,25 @@ def neck_series(folder: str | Path) -> dict[str, np.ndarray]:
         t.append(tt)
         r.append(np.nan if neck is None else neck["r_neck"])
         h.append(float(edges.mean()))
-    return {"t": np.array(t), "r_neck": np.array(r), "h": np.array(h)}
+        spread.append(moment_spread(x))
+    return {"t": np.array(t), "r_neck": np.array(r), "h": np.array(h),
+            "spread": np.array(spread)}
+
+
+def cup_time(necks: dict[str, np.ndarray], t_b: float | None, *,
+             spread: float = CUP_SPREAD) -> float | None:
+    """The shape detector of the end of smoothing: the first frame after the most asymmetric
+    frame since first contact ``t_b`` whose :func:`moment_spread` is at most ``spread`` (the
+    axisymmetric cup; None: not reached, or no contact). The frames just after t_b do not count:
+    a finely wrinkled collapse (Gamma >~ 2) keeps nearly isotropic moments until it folds."""
+    if t_b is None:
+        return None
+    after = np.flatnonzero(necks["t"] > t_b)
+    if len(after) == 0:
+        return None
+    peak = after[0] + int(np.argmax(necks["spread"][after]))
+    hit = peak + np.flatnonzero(necks["spread"][peak:] <= spread)
+    return float(necks["t"][hit[0]]) if len(hit) else None
 
 
 def folding_time(necks: dict[str, np.ndarray], *, resolution: float = 1.0) -> float | None:

@@ -42,11 +42,9 @@ def shape_character(x: np.ndarray, lmax: int = 10) -> dict:
     S = spectral.power_spectrum(coeff, lmax)
     power = np.array([S[l] * (2 * l + 1) for l in range(2, lmax + 1)])
     w = np.linalg.eigvalsh((x - c).T @ (x - c) / len(x))
-    k = int(np.argmax([abs(w[i] - np.mean(np.delete(w, i))) for i in range(3)]))
-    others = np.delete(w, k)
     return {"dominant_l": int(2 + np.argmax(power)),
             "l2_power_fraction": float(power[0] / power.sum()),
-            "perpendicular_moment_spread": float(abs(others[0] - others[1]) / others.mean()),
+            "perpendicular_moment_spread": analysis.moment_spread(x),
             "principal_moments": w.tolist()}
 
 

@@ -5,7 +5,9 @@ contact, from small noise) and ``--ts`` for the smoothing duration t_s - t_b (a 
 the end of smoothing). For t_s the bars span the values of the nine detector choices that
 ``collect`` refits (threshold 3/5/10% of the peak bending power, running median of 5/9/15 rows;
 the points use the default 5%, 9 rows), and the summary gives the range of fitted exponents
-over those choices next to the default fit's standard error. The paper's laws (t_b ~ Gamma^-2,
+over those choices next to the default fit's standard error. The shape detector's smoothing
+duration t_cup - t_b (the first axisymmetric frame after contact, membrane_fem.analysis.cup_time)
+is drawn where a run reached the cup. The paper's laws (t_b ~ Gamma^-2,
 t_s ~ Gamma^-1.48) are drawn through the geometric mean of our points, for the slope only.
 The folding time is not drawn: no run here reaches the end of folding (docs/analysis.md).
 
@@ -53,6 +55,13 @@ def main() -> None:
         "detector_range": {g: [min(v), max(v)] for g, v in sorted(spread.items())},
         "exponent_range_over_detectors": [min(exps), max(exps)] if exps else None,
         "detectors_with_5_points": len(exps)}
+    cups = {r["gamma"]: r["cup_duration"] for r in ts["runs"] if r.get("cup_duration")}
+    summary["cup_duration"] = {"fit": ts["fits"].get("cup_duration"), "points": cups,
+                               "paper": PAPER["smoothing_duration"],
+                               "not_reached": [r["gamma"] for r in ts["runs"]
+                                               if r.get("t_b") and not r.get("cup_duration")],
+                               "moment_spread_last": {r["gamma"]: r.get("moment_spread_last")
+                                                      for r in ts["runs"]}}
     args.json.write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=1))
 
@@ -62,8 +71,11 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5.0, 3.8))
-    for key, marker, label in (("t_b", "o", "$t_b$"), ("smoothing_duration", "s", "$t_s$")):
+    for key, marker, label in (("t_b", "o", "$t_b$"), ("smoothing_duration", "s", "$t_s$"),
+                               ("cup_duration", "D", "$t_s$ (cup)")):
         s = summary[key]
+        if not s["points"]:
+            continue
         g = np.array(sorted(s["points"]))
         y = np.array([s["points"][x] for x in g])
         if key == "smoothing_duration":
@@ -73,9 +85,11 @@ def main() -> None:
         else:
             ax.loglog(g, y, marker, ms=5, label=label)
         f = s["fit"]
-        if f:
+        if f and len(g) >= 3:
             ax.loglog(g, f["prefactor"] * g ** f["exponent"], "--", lw=1,
                       label=f"fit $\\Gamma^{{{f['exponent']:.2f}\\pm{f['stderr']:.2f}}}$")
+        if key == "cup_duration":
+            continue  # the same paper law as the energy detector's t_s
         mid = np.exp(np.mean(np.log(g))), np.exp(np.mean(np.log(y)))
         ax.loglog(g, mid[1] * (g / mid[0]) ** s["paper"], ":", color="0.4", lw=1,
                   label=f"paper $\\Gamma^{{{s['paper']:g}}}$")

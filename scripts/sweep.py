@@ -7,8 +7,9 @@
 ``run`` starts (or resumes) ``DIR/gamma_<G>`` for each Gamma, or only the I-th with
 ``--index`` (e.g. ``--index $SLURM_ARRAY_TASK_ID``), each as ``mpiexec -n N membrane-fem run``
 (one process with N = 1). A finished folder is skipped, a folder with a checkpoint is resumed.
-The step is S times the paper's dt = 0.0012 / Gamma^2 (S = 1), with ``--t-end-scale T`` the end time
-T / Gamma^2 (the buckling time scale), unless ``--set`` gives them.
+The step is S times the paper's dt = 0.0012 / Gamma^2 (``--dt-scale S``, default 1) and, with
+``--t-end-scale T``, the end time T / Gamma^2 (the buckling time scale), unless ``--set`` gives
+them.
 
 ``collect`` reads every ``gamma_*`` folder: status, t_b, t_s and the smoothing duration, and
 from the frames the neck radius, t_f (the neck at the mesh resolution) and the folding duration
@@ -124,6 +125,10 @@ def collect(args) -> int:
             row["r_neck_last"] = float(necks["r_neck"][ok][-1]) if ok.any() else None
             row["folding_duration"] = (None if row["t_f_end"] is None or row["t_s_end"] is None
                                        else row["t_f_end"] - row["t_s_end"])
+            # the shape detector of the end of smoothing (the axisymmetric cup)
+            row["t_cup"] = analysis.cup_time(necks, row["t_b"])
+            row["cup_duration"] = None if row["t_cup"] is None else row["t_cup"] - row["t_b"]
+            row["moment_spread_last"] = float(necks["spread"][-1]) if len(necks["t"]) else None
         spec = sorted(int(k[2:]) for k in ts if k.startswith("S_"))
         if spec:
             rates = {}
@@ -136,7 +141,7 @@ def collect(args) -> int:
             row["growth_rates"] = rates
         rows.append(row)
     fits = {}
-    for key in ("t_b", "smoothing_duration", "folding_duration"):
+    for key in ("t_b", "smoothing_duration", "cup_duration", "folding_duration"):
         pts = [(r["gamma"], r[key]) for r in rows if r.get(key)]
         fits[key] = power_law([p[0] for p in pts], [p[1] for p in pts])
     # the t_s detector's two choices (docs/analysis.md): the exponent of t_s - t_b for each
@@ -167,6 +172,7 @@ def collect(args) -> int:
 
         fig, ax = plt.subplots(figsize=(4.5, 3.6))
         for key, marker, label in (("t_b", "o", "$t_b$"), ("smoothing_duration", "s", "$t_s$"),
+                                   ("cup_duration", "D", "$t_s$ (cup)"),
                                    ("folding_duration", "^", "$t_f$")):
             if key not in args.keys.split(","):
                 continue
@@ -205,7 +211,7 @@ def main() -> int:
     c.add_argument("out", type=Path)
     c.add_argument("--json", type=Path, default=None)
     c.add_argument("--figure", type=Path, default=None)
-    c.add_argument("--keys", default="t_b,smoothing_duration,folding_duration",
+    c.add_argument("--keys", default="t_b,smoothing_duration,cup_duration,folding_duration",
                    help="time scales to draw (e.g. only t_b for runs that end after buckling)")
     args = ap.parse_args()
     return run(args) if args.what == "run" else collect(args)

@@ -94,6 +94,35 @@ def test_no_neck_on_closed_shapes_and_the_mouth_of_an_open_cup():
     assert 0.4 < out["r_neck"] < 0.65
 
 
+def test_moment_spread_of_surfaces_of_revolution_and_a_stretched_one():
+    """0 for any (tilted, shifted) surface of revolution; stretching one perpendicular axis by
+    1 + d multiplies its moment by (1 + d)^2, so the spread is 2((1+d)^2 - 1) / ((1+d)^2 + 1)."""
+    x = _revolve(_stomatocyte(rn=0.1))
+    assert analysis.moment_spread(x) < 1e-12
+    t = np.linspace(0, np.pi, 300)
+    flat = np.column_stack([np.sin(t), 0.3 * np.cos(t)])  # an oblate disc: axis = least moment
+    assert analysis.moment_spread(_revolve(flat)) < 1e-12
+    phi = np.linspace(0.0, 2 * np.pi, 120, endpoint=False)
+    rho, z = flat[:, :1], flat[:, 1:]
+    d = 0.1
+    pts = np.stack([rho * np.cos(phi), (1 + d) * rho * np.sin(phi), z + 0.0 * phi],
+                   axis=-1).reshape(-1, 3)
+    expected = 2 * ((1 + d) ** 2 - 1) / ((1 + d) ** 2 + 1)
+    assert analysis.moment_spread(pts) == pytest.approx(expected, rel=1e-9)
+
+
+def test_cup_time_is_the_first_axisymmetric_frame_after_contact():
+    # a wrinkled collapse stays nearly isotropic just after contact (0.004 at t = 0.1), then
+    # folds asymmetrically (0.3) and smooths into the cup
+    necks = {"t": np.array([0.0, 0.1, 0.2, 0.3, 0.4, 0.5]),
+             "spread": np.array([0.003, 0.004, 0.3, 0.05, 0.015, 0.01])}
+    assert analysis.cup_time(necks, 0.05) == pytest.approx(0.4)
+    assert analysis.cup_time(necks, 0.05, spread=0.06) == pytest.approx(0.3)
+    assert analysis.cup_time(necks, None) is None
+    assert analysis.cup_time(necks, 0.05, spread=0.005) is None
+    assert analysis.cup_time(necks, 0.6) is None  # no frame after contact
+
+
 def test_neck_series_and_folding_time(tmp_path):
     """Frames whose neck closes: the neck series recovers the radii, and t_f is the first frame
     with r_neck <= resolution x h."""
@@ -108,6 +137,7 @@ def test_neck_series_and_folding_time(tmp_path):
     assert np.allclose(necks["t"], [0.0, 0.1, 0.2, 0.3])
     assert np.allclose(necks["r_neck"], radii, atol=0.015)
     assert np.all(necks["h"] > 0)
+    assert np.all(necks["spread"] < 1e-12)  # surfaces of revolution
     fake = {"t": necks["t"], "r_neck": necks["r_neck"], "h": np.full(4, 0.15)}
     assert analysis.folding_time(fake) == pytest.approx(0.2)  # r = 0.1 is the first <= 0.15
     assert analysis.folding_time(fake, resolution=0.5) == pytest.approx(0.3)
