@@ -6,6 +6,8 @@ about five e-foldings of the dominant mode):
 
     ./mf python scripts/fig_growth.py --preset quick   # 800 vertices, l <= 10 (minutes)
     ./mf python scripts/fig_growth.py --preset full    # 12208 vertices, l <= 16 (hours)
+    ./mf python scripts/fig_growth.py --preset full --gammas 2 --t-end-scale 0.05 --dt-scale 0.5
+                                                       # the time-error check (docs/analysis.md)
 
 Runs go to results/growth_<preset>/gamma_<G> (resumable, scripts/sweep.py); the figure to
 docs/figures/growth_rates_<preset>.png and the table to docs/benchmarks/growth_rates_<preset>.json:
