@@ -1,4 +1,4 @@
-"""The buckling time t_b against Gamma for two noise amplitudes and two meshes (Fig. 5, t_b part).
+"""t_b against Gamma for several noise amplitudes, two meshes and no noise (Fig. 5, t_b part).
 
 Linear theory (docs/analysis.md): the fastest mode grows as A_0 e^(sigma_max t), so
 t_b = ln(A_c / A_0) / sigma_max + (nonlinear rest), with sigma_max ~ Gamma^2. Two sweeps that
@@ -11,6 +11,9 @@ the first k must be the same mesh with the k amplitudes ``--amplitudes A1,...,Ak
 the two-panel figure and a JSON of the differences of consecutive amplitudes. With three
 amplitudes it also records the prediction of the third sweep from the first two,
 t_b(A3) = t_b(A2) + [t_b(A2) - t_b(A1)] ln(A2/A3) / ln(A1/A2), against what it measured.
+Tables labelled "... no noise ..." (runs from the meshed sphere, ``initial.kind = sphere``) are
+compared with each other: sigma_max * [t_b(3230) - t_b(800)] is how many more e-foldings the
+finer mesh's own seed needs (docs/analysis.md).
 
 Usage:
     ./mf python scripts/fig_tb.py [--sweeps ...] [--amplitudes 1e-3,1e-5,1e-7,1e-9]
@@ -32,7 +35,9 @@ DEFAULT = ";".join([f"800 vertices A = 1e-3={B / 'timescales_tb_800.json'}",
                     f"800 vertices A = 1e-5={B / 'timescales_tb_800_a1e-5.json'}",
                     f"800 vertices A = 1e-7={B / 'timescales_tb_800_a1e-7.json'}",
                     f"800 vertices A = 1e-9 (paper's dt)={B / 'timescales_tb_800_a1e-9.json'}",
-                    f"3230 vertices A = 1e-3 (paper's dt)={B / 'timescales_tb_3230.json'}"])
+                    f"3230 vertices A = 1e-3 (paper's dt)={B / 'timescales_tb_3230.json'}",
+                    f"800 vertices, no noise (paper's dt)={B / 'timescales_tb_800_sphere.json'}",
+                    f"3230 vertices, no noise (paper's dt)={B / 'timescales_tb_3230_sphere.json'}"])
 
 
 def main() -> None:
@@ -50,10 +55,13 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(9, 3.6))
-    for (label, table), marker in zip(tables.items(), "osd^vp", strict=False):
+    for (label, table), marker in zip(tables.items(), "osd^vpXP", strict=False):
         pts = sorted((r["gamma"], r["t_b"]) for r in table["runs"] if r.get("t_b"))
         g, t = np.array(pts).T
         fit = table["fits"]["t_b"]
+        if fit is None:  # fewer than three Gamma
+            ax.loglog(g, t, marker, label=label)
+            continue
         ax.loglog(g, t, marker, label=f"{label}: $\\Gamma^{{{fit['exponent']:.2f} \\pm "
                                       f"{fit['stderr']:.2f}}}$")
         ax.loglog(g, fit["prefactor"] * g ** fit["exponent"], "--", lw=0.8, color="0.5")
@@ -61,7 +69,7 @@ def main() -> None:
     ax.loglog(gg, 0.06 * gg ** -2.0, ":", color="k", label=r"$\Gamma^{-2}$")
     ax.set_xlabel(r"$\Gamma$")
     ax.set_ylabel(r"$t_b / t_c$")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=6, loc="upper right")
 
     amps = [float(a) for a in args.amplitudes.split(",")]
     same_mesh = list(tables.items())[: len(amps)]
@@ -101,11 +109,20 @@ def main() -> None:
         pred_fit = None if fit is None else fit["exponent"]
         prediction = {"of": same_mesh[2][0], "from": [same_mesh[0][0], same_mesh[1][0]],
                       "rows": rows, "predicted_exponent_on_these_gamma": pred_fit}
+    seeds = None
+    quiet = [(label, {r["gamma"]: r for r in t["runs"] if r.get("t_b")})
+             for label, t in tables.items() if "no noise" in label]
+    if len(quiet) == 2:
+        (c_label, coarse), (f_label, fine) = quiet
+        seeds = {"coarse": c_label, "fine": f_label, "rows": [
+            {"gamma": g, "t_b_coarse": coarse[g]["t_b"], "t_b_fine": fine[g]["t_b"],
+             "sigma_max_delta_t_b": coarse[g]["sigma_max"] * (fine[g]["t_b"] - coarse[g]["t_b"])}
+            for g in sorted(set(coarse) & set(fine))]}
     fig.tight_layout()
     args.figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.figure, dpi=150)
     out = {"sweeps": dict(sweeps), "amplitudes": amps, "pairs": pairs,
-           "prediction": prediction,
+           "prediction": prediction, "mesh_seed": seeds,
            "fits": {label: table["fits"]["t_b"] for label, table in tables.items()}}
     args.json.write_text(json.dumps(out, indent=2) + "\n")
     print(json.dumps(out, indent=1))
