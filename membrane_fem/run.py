@@ -51,8 +51,8 @@ QUALITY_WARNING = 0.3
 #: would mostly feed round-off (partition-dependent at 1e-15 / dt) back into the velocity.
 AREA_FEEDBACK_DEADBAND = 1e-6
 #: Round-off of the free energy F relative to max(|F|, 1), as the error control sees it: F of
-#: one shape translated rigidly by 1e-9..1e-3 R (F is translation invariant) scatters by up to
-#: ~1e-14 relative (docs/formulation.md); the error estimate is unresolved below 10x that.
+#: one shape translated rigidly by 1e-9..3e-3 R (F is translation invariant) scatters by up to
+#: 1.6e-14 relative (3230 vertices; docs/formulation.md); the estimate is unresolved below this.
 ENERGY_ROUNDOFF = 1e-13
 
 log = get_logger()
