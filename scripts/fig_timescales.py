@@ -13,7 +13,7 @@ The folding time is not drawn: no run here reaches the end of folding (docs/anal
 
 Usage:
     ./mf python scripts/fig_timescales.py \\
-        [--tb docs/benchmarks/timescales_tb_800_a1e-7.json] \\
+        [--tb docs/benchmarks/timescales_tb_3230_sphere.json] \\
         [--ts docs/benchmarks/timescales_ts_800.json]
 """
 
@@ -32,7 +32,7 @@ PAPER = {"t_b": -2.0, "smoothing_duration": -1.48}
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--tb", type=Path, default=B / "timescales_tb_800_a1e-7.json")
+    ap.add_argument("--tb", type=Path, default=B / "timescales_tb_3230_sphere.json")
     ap.add_argument("--ts", type=Path, default=B / "timescales_ts_800.json")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "timescales.png")
     ap.add_argument("--json", type=Path, default=B / "timescales.json")
