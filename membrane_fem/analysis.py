@@ -11,9 +11,9 @@ Definitions (docs/analysis.md):
   ``window`` rows). Smoothing releases the stored bending energy in spikes; in
   folding E_b decays slowly. None if the run ends before that.
 - ``t_cup`` (end of smoothing, shape detector): the first frame after the most asymmetric one
-  since t_b at which the shape is an axisymmetric cup, i.e. the two principal moments perpendicular to the symmetry axis differ
-  by at most ``CUP_SPREAD`` (2%) of their mean (the paper: "at the end of the smoothing stage,
-  the membrane approaches an axisymmetric cup shape").
+  since t_b at which the shape is an axisymmetric cup, i.e. the two principal moments
+  perpendicular to the symmetry axis differ by at most ``CUP_SPREAD`` (2%) of their mean (the
+  paper: "at the end of the smoothing stage, the membrane approaches an axisymmetric cup").
 - the power budget's closure: max |residual| / max D over the run.
 
 Units: time in t_c, energies in kappa_b, powers in kappa_b / t_c.

@@ -59,8 +59,8 @@ def main() -> int:
                 "time.scheme=extrapolated", "initial.amplitude=1e-4", "output.every=1000",
                 f"solver.lagged_lu={str(p['lagged']).lower()}", f"initial.lmax={p['noise_lmax']}"]
         cmd = [*sweep, "run", "growth", "--gammas", args.gammas, "--out", str(out),
-               "--ranks", str(args.ranks), "--t-end-scale", str(args.t_end_scale)]
-        cmd += ["--dt-scale", f"{args.dt_scale:g}"]
+               "--ranks", str(args.ranks), "--t-end-scale", str(args.t_end_scale),
+               "--dt-scale", f"{args.dt_scale:g}"]
         for s in sets:
             cmd += ["--set", s]
         if subprocess.run(cmd).returncode:

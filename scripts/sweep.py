@@ -105,6 +105,7 @@ def power_law(x: list[float], y: list[float]) -> dict | None:
 
 def collect(args) -> int:
     rows = []
+    series = {}  # the time series of the runs with a contact, for the detector refits below
     for folder in sorted(args.out.glob("gamma_*"), key=lambda p: float(p.name[6:])):
         g = float(folder.name[6:])
         row = {"gamma": g, "folder": str(folder), "status": status_of(folder)}
@@ -113,6 +114,8 @@ def collect(args) -> int:
             continue
         ts = analysis.read_timeseries(folder)
         row.update(analysis.regimes(ts))
+        if row["t_b"] is not None:
+            series[g] = ts
         # e-foldings of the fastest linear mode before first contact (t_b ~ ln(A_c/A_0)/sigma)
         sigma_max = max(float(spectral.growth_rate_theory(l, g)) for l in range(2, 60))
         row["sigma_max"] = sigma_max
@@ -146,8 +149,6 @@ def collect(args) -> int:
         fits[key] = power_law([p[0] for p in pts], [p[1] for p in pts])
     # the t_s detector's two choices (docs/analysis.md): the exponent of t_s - t_b for each
     sensitivity = []
-    series = {r["gamma"]: analysis.read_timeseries(r["folder"]) for r in rows
-              if r.get("t_b") is not None}
     for fraction in SMOOTHING_FRACTIONS:
         for window in SMOOTHING_WINDOWS:
             pts = []
