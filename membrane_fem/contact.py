@@ -140,6 +140,23 @@ class _Points:
     owned: np.ndarray  # (n,) bool: this rank counts the point's energy and node force
     contrib_point: np.ndarray  # (c,) merged point of each of this rank's contributions
     rows: np.ndarray | None = None  # (n, 3) global velocity rows of each point's nearest node
+    key: np.ndarray | None = None  # (n, 6) canonical keys, in lexicographic order
+
+
+@dataclasses.dataclass
+class ContactSet:
+    """The discrete choices of one evaluation: which faces were subdivided and which point pairs
+    were within the cutoff. :meth:`TangentPointContact.evaluate` with ``hold=`` reuses them, so
+    that E_c is a smooth function of the positions (no pair crosses r_c, no face changes level).
+
+    Attributes:
+        flags: The subdivision flags of each level (as ``evaluate(flags=...)``).
+        pair_keys: (m, 2, 6) canonical keys of the two points of each final-level pair this
+            rank evaluated.
+    """
+
+    flags: list[np.ndarray]
+    pair_keys: np.ndarray
 
 
 class TangentPointContact:
@@ -253,7 +270,8 @@ class TangentPointContact:
         local = np.zeros(n, dtype=bool)
         local[inv[: len(w)]] = True
         pts = _Points(y=ally[first], nu=nu_p, w=wsum, local=local,
-                      owned=owner == self.comm.rank, contrib_point=inv[: len(w)])
+                      owned=owner == self.comm.rank, contrib_point=inv[: len(w)],
+                      key=key[first])
         if self.node_rows is not None:
             pts.rows = np.concatenate([q["rows"] for q in parts])[first]
         return pts, ccell, phi
@@ -284,6 +302,29 @@ class TangentPointContact:
         keep = pts.local[pairs[:, 0]] | pts.local[pairs[:, 1]]
         return pairs[keep]
 
+    def _held_pairs(self, pts: _Points, pair_keys: np.ndarray) -> np.ndarray:
+        """The pairs of ``pair_keys`` among the points ``pts`` (pairs with a point this rank no
+        longer knows are dropped), whatever their distance now."""
+        if len(pair_keys) == 0 or len(pts.y) == 0:
+            return np.zeros((0, 2), dtype=np.int64)
+        void = np.dtype((np.void, 6 * pts.key.dtype.itemsize))
+        known = np.ascontiguousarray(pts.key).view(void).ravel()
+        order = np.argsort(known)
+        want = np.ascontiguousarray(pair_keys.reshape(-1, 6), dtype=pts.key.dtype).view(void)
+        pos = np.minimum(np.searchsorted(known[order], want.ravel()), len(known) - 1)
+        idx = np.where(known[order[pos]] == want.ravel(), order[pos], -1).reshape(-1, 2)
+        pairs = idx[(idx >= 0).all(axis=1)]
+        keep = pts.local[pairs[:, 0]] | pts.local[pairs[:, 1]]
+        return pairs[keep]
+
+    def held(self) -> ContactSet:
+        """The subdivision and the pair list of the last :meth:`evaluate`, for ``hold=``."""
+        if self._last is None:
+            raise RuntimeError("held() needs an evaluate() first")
+        pts, pairs = self._last
+        return ContactSet(flags=[f.copy() for f in self.last_flags],
+                          pair_keys=np.stack([pts.key[pairs[:, 0]], pts.key[pairs[:, 1]]], axis=1))
+
     def _kernel(self, pts: _Points, pairs: np.ndarray, alpha: float):
         """Energy share of this rank and the point gradient (complete on local points)."""
         i, j = pairs[:, 0], pairs[:, 1]
@@ -311,8 +352,8 @@ class TangentPointContact:
         return energy, grad
 
     # ---------------------------------------------------------------- the algorithm
-    def evaluate(self, *, flags: list[np.ndarray] | None = None,
-                 frozen: bool = False) -> ContactResult:
+    def evaluate(self, *, flags: list[np.ndarray] | None = None, frozen: bool = False,
+                 hold: ContactSet | None = None) -> ContactResult:
         """Energy and node gradient at the current positions.
 
         Args:
@@ -322,9 +363,14 @@ class TangentPointContact:
             frozen: Reuse the normals and weights of the previous evaluation (same ``flags``),
                 so that the returned gradient is the exact gradient of the returned energy.
                 For consistency tests only.
+            hold: The subdivision and pairs of an earlier evaluation (:meth:`held`), kept
+                instead of detected: the energy of the same discrete contact model, continuous
+                in the positions. The step's error estimate uses it (membrane_fem/run.py).
         """
         tick = time.perf_counter()
         p = self.params
+        if hold is not None:
+            flags = hold.flags
         cells, corners = self._level0()
         self.last_flags: list[np.ndarray] = []
         flagged_cells = np.zeros(len(self.dofmap), dtype=bool)
@@ -334,18 +380,24 @@ class TangentPointContact:
                 pts.nu, pts.w = self._geom[level]
             else:
                 self._geom[level] = (pts.nu, pts.w)
-            pairs = self._pairs(pts)
-            if level == p.depth:
-                break
-            if flags is not None:
-                flag = flags[level]
-            else:
-                _, gdet = self._kernel(pts, pairs, p.alpha_detect)
-                press = np.linalg.norm(gdet, axis=1) / np.maximum(pts.w, 1e-300)
-                hot = pts.local & (press > p.flag_pressure)
-                flag = hot[pts.contrib_point].reshape(-1, 3).any(axis=1)
-            self.last_flags.append(flag)
-            if not self.comm.allreduce(bool(flag.any()), op=MPI.LOR):
+            pairs = None
+            final = level == p.depth
+            if not final:
+                if flags is not None:
+                    flag = flags[level]
+                else:  # detection pass
+                    pairs = self._pairs(pts)
+                    _, gdet = self._kernel(pts, pairs, p.alpha_detect)
+                    press = np.linalg.norm(gdet, axis=1) / np.maximum(pts.w, 1e-300)
+                    hot = pts.local & (press > p.flag_pressure)
+                    flag = hot[pts.contrib_point].reshape(-1, 3).any(axis=1)
+                self.last_flags.append(flag)
+                final = not self.comm.allreduce(bool(flag.any()), op=MPI.LOR)
+            if final:
+                if hold is not None:
+                    pairs = self._held_pairs(pts, hold.pair_keys)
+                elif pairs is None:
+                    pairs = self._pairs(pts)
                 break
             flagged_cells[cells[flag]] = True
             cells, corners = _split(cells, corners, flag)
@@ -394,8 +446,8 @@ class TangentPointContact:
         the matrix H with ``f(X + dX) ~ f(X) - H dX`` in the contacting directions. Only facing
         pairs (``nu_i . nu_j < 0``) enter, and pair terms whose Hessian (a bound on its
         Frobenius norm) is below ``rel_cut`` of the largest are left out. ``positive=False``
-        keeps the exact (indefinite) pair Hessians, for tests. The solver adds ``dt H`` to the velocity block (linearly implicit
-        contact, docs/formulation.md).
+        keeps the exact (indefinite) pair Hessians, for tests. The solver adds ``dt H`` to the
+        velocity block (linearly implicit contact, docs/formulation.md).
         """
         if self.node_rows is None:
             raise RuntimeError("stiffness() needs set_node_rows() before evaluate()")

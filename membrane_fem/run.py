@@ -322,6 +322,7 @@ class Simulation:
         x0 = x.copy()
         if self.scene["time.tolerance"]:
             f0 = self.free_energy(curvature=False)  # kappa is that of X^n after the solves
+            held = self.contact.held() if self.contact is not None else None
         v[:] = self._v_euler
         self.solver.move(dt)
         x_euler = x.copy()
@@ -332,7 +333,7 @@ class Simulation:
         self.solver.move(0.5 * dt)
         x_half = x.copy()
         if self.scene["time.tolerance"]:
-            self.step_error = self._energy_error(f0, x_euler, x_half)
+            self.step_error = self._energy_error(f0, x_euler, x_half, held)
         x[:] = 2.0 * x_half - x_euler
         if self.inversion.count():
             x[:] = x_half
@@ -343,21 +344,31 @@ class Simulation:
                 raise RunFailure(step + 1, t + dt, f"{ninv} inverted element(s) after the two "
                                                    "half steps; try a smaller time.dt")
 
-    def free_energy(self, curvature: bool = True) -> float:
+    def free_energy(self, curvature: bool = True,
+                    hold: mcontact.ContactSet | None = None) -> float:
         """E_b + E_p + E_c of the current shape (the curvature is updated first unless
-        ``curvature`` is False)."""
+        ``curvature`` is False; E_c with the subdivision and pairs ``hold`` if given)."""
         s = self.solver
         if curvature:
             s.update_curvature()
         e = s.energies()
         f = e["E_b"] + e["E_p"]
         if self.contact is not None:
-            f += self.contact.evaluate().energy
+            f += self.contact.evaluate(hold=hold).energy
         return f
 
-    def _energy_error(self, f0: float, x_euler: np.ndarray, x_half: np.ndarray) -> float:
+    def _energy_error(self, f0: float, x_euler: np.ndarray, x_half: np.ndarray,
+                      held: mcontact.ContactSet | None = None) -> float:
         """Error estimate of a step: the free energies F = E_b + E_p + E_c of the Euler and
         the two-half-step shapes, |F_E - F_H| / |F_H - F^n|.
+
+        E_c of both shapes is evaluated with the contact model of X^n (``held``: its
+        subdivision and its pairs within r_c). With the cutoff and the subdivision detected
+        afresh, E_c jumps by a pair's whole energy when one of the two shapes has a pair
+        across r_c that the other has not. That jump does not shrink with dt, so the estimate
+        would grow like 1/dt and drive dt to ``time.dt_min`` (measured: Gamma = 1.5, 800
+        vertices, t = 0.375, 158 000 pairs; docs/performance.md). Held, E_c is smooth within
+        the step and the estimate measures the time error only.
 
         The free energy's decrement over a step is the energy dissipated in it, so this is the
         relative error of the step's dissipation. Unlike a node-displacement norm it does not
@@ -374,9 +385,9 @@ class Simulation:
         x = self.mesh.geometry.x
         x_now = x.copy()
         x[:] = x_euler
-        f_e = self.free_energy()
+        f_e = self.free_energy(hold=held)
         x[:] = x_half
-        f_h = self.free_energy()
+        f_h = self.free_energy(hold=held)
         x[:] = x_now
         drop = abs(f_h - f0)
         noise = ENERGY_ROUNDOFF * max(abs(f0), abs(f_e), abs(f_h), 1.0)

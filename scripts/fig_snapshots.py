@@ -1,10 +1,14 @@
 """Snapshot rows of the collapse for several Gamma (the paper's Fig. 1), and the shape at the end.
 
 Quick preset (800 vertices, error-controlled steps, end time 0.1 / Gamma^2; about half an hour
-on one core for the three runs):
+on one core for the three runs); full preset: the paper's protocol (3230 vertices, r_c = 0.15,
+the paper's fixed dt = 0.0012 / Gamma^2 under the move limit). The error control is not used
+on the full mesh: from the noise, it resolves the relaxation of the mesh-scale modes, which
+are 16x stiffer on 3230 vertices than on 800, and at Gamma = 3 it held dt ~ 1e-5 (a tenth of
+the paper's) to t = 6e-4, i.e. ~900 steps for the run (docs/analysis.md):
 
     ./mf python scripts/fig_snapshots.py --preset quick
-    ./mf python scripts/fig_snapshots.py --preset full     # the paper's 3230-vertex mesh (hours)
+    ./mf python scripts/fig_snapshots.py --preset full     # about an hour for the three runs
     ./mf python scripts/fig_snapshots.py --collect         # only draw existing runs
 
 Runs go to results/snapshots_<preset>/gamma_<G> (scripts/sweep.py: resumable); the figure to
@@ -30,7 +34,8 @@ from membrane_fem import analysis, pictures, spectral
 
 ROOT = Path(__file__).resolve().parents[1]
 GAMMAS = "0.2,2.1,3"
-PRESETS = {"quick": {"vertices": 800, "cutoff": 0.0}, "full": {"vertices": 3230, "cutoff": 0.15}}
+PRESETS = {"quick": {"vertices": 800, "cutoff": 0.0, "tolerance": 0.1},
+           "full": {"vertices": 3230, "cutoff": 0.15, "tolerance": 0.0}}
 
 
 def shape_character(x: np.ndarray, lmax: int = 10) -> dict:
@@ -63,7 +68,8 @@ def main() -> int:
                "--gammas", args.gammas, "--out", str(out), "--t-end-scale", "0.1"]
         for s in (f"mesh.vertices={p['vertices']}", f"contact.cutoff={p['cutoff']}",
                   "contact.implicit=true", "solver.lagged_lu=true",
-                  "time.scheme=extrapolated", "time.tolerance=0.1", "output.every=5"):
+                  "time.scheme=extrapolated", f"time.tolerance={p['tolerance']}",
+                  "output.every=5"):
             cmd += ["--set", s]
         if subprocess.run(cmd).returncode:
             print("some runs failed; drawing the others", file=sys.stderr)

@@ -278,3 +278,41 @@ def test_stiffness_is_the_derivative_of_the_force(depth):
     assert np.abs(Hp - Hp.T).max() < 1e-12 * np.abs(Hp).max()
     assert np.linalg.eigvalsh(Hp).min() > -1e-10 * np.abs(Hp).max()
     assert m @ Hp @ m >= m @ H @ m > 0
+
+
+def test_held_contact_set_is_continuous_across_the_cutoff():
+    """``evaluate(hold=held())`` keeps the pairs and the subdivision of the base state: under a
+    dilation (alpha = 4: E_c is scale invariant) the held energy is unchanged while pairs leave
+    the cutoff of a fresh evaluation, and its Taylor remainder along the dilation is second
+    order (the error estimate of a step relies on both, membrane_fem/run.py)."""
+    x, c = two_sheets(8, 1.0, 0.1, order=2, bend=0.5, offset=0.013)
+    mesh = _mesh(x, c)
+    ct = TangentPointContact(mesh, ContactParams(xi=1.0, depth=1, cutoff=0.3, flag_pressure=50.0))
+    base = ct.evaluate()
+    held = ct.held()
+    assert held.flags[0].any() and len(held.pair_keys) == base.npairs
+    X = mesh.geometry.x
+    x0 = X.copy()
+    X[:] = 1.01 * x0
+    fresh = ct.evaluate(flags=held.flags)
+    kept = ct.evaluate(hold=held)
+    assert kept.npairs == base.npairs > fresh.npairs
+    assert abs(kept.energy - base.energy) < 1e-12 * base.energy
+    assert abs(fresh.energy - base.energy) > 1e-6 * base.energy
+    # Taylor test along the dilation at frozen normals and weights, pairs held
+    X[:] = x0
+    ct.evaluate(hold=held)
+    slope = float(np.sum(base.node_grad * x0))
+    hs = (4e-3, 2e-3, 1e-3)
+    errors = []
+    for h in hs:
+        X[:] = (1 + h) * x0
+        errors.append(abs(ct.evaluate(hold=held, frozen=True).energy - base.energy - h * slope))
+    jumps = []
+    for h in hs:
+        X[:] = (1 + h) * x0
+        jumps.append(base.npairs - ct.evaluate(flags=held.flags).npairs)
+    X[:] = x0
+    assert min(jumps) > 0  # every h moves pairs across r_c
+    rates = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(np.abs(rates - 2.0) < 0.2), rates
