@@ -70,7 +70,7 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5.0, 3.8))
+    fig, ax = plt.subplots(figsize=(6.8, 3.8))
     for key, marker, label in (("t_b", "o", "$t_b$"), ("smoothing_duration", "s", "$t_s$"),
                                ("cup_duration", "D", "$t_s$ (cup)")):
         s = summary[key]
@@ -97,7 +97,7 @@ def main() -> None:
     ax.set_yscale("log")
     ax.set_xlabel(r"$\Gamma$")
     ax.set_ylabel(r"$t / t_c$")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.tight_layout()
     fig.savefig(args.figure, dpi=130)
 
