@@ -32,6 +32,10 @@ def main(out: str) -> None:
     ct.set_node_rows(3 * allgid[:, None] + np.arange(3))  # rows in input numbering
     res = ct.evaluate()
     stiff = ct.stiffness(rel_cut=0.0)
+    held = ct.held()  # the error estimate's held contact model, after a dilation (alpha = 4:
+    mesh.geometry.x[:] *= 1.01  # E_c scale invariant) that moves pairs out of the cutoff
+    kept = ct.evaluate(hold=held)
+    fresh = ct.evaluate(flags=held.flags)
     gid = allgid[:own]
     parts = comm.gather((gid, res.node_grad[:own]), root=0)
     coo = comm.gather(stiff, root=0)
@@ -44,7 +48,8 @@ def main(out: str) -> None:
         H = np.zeros((3 * n, 3 * n))
         np.add.at(H, (rows, cols), vals)
         np.savez(out, energy=res.energy, grad=grad, npoints=res.npoints,
-                 nflagged=res.nflagged, ranks=comm.size, H=H)
+                 nflagged=res.nflagged, ranks=comm.size, H=H, npairs=res.npairs,
+                 held_energy=kept.energy, held_npairs=kept.npairs, fresh_npairs=fresh.npairs)
 
 
 if __name__ == "__main__":
