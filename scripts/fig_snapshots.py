@@ -36,12 +36,37 @@ ROOT = Path(__file__).resolve().parents[1]
 GAMMAS = "0.2,2.1,3"
 PRESETS = {"quick": {"vertices": 800, "cutoff": 0.0, "tolerance": 0.1},
            "full": {"vertices": 3230, "cutoff": 0.15, "tolerance": 0.0}}
+#: Default frames: the quick figure's, and for the full one the buckling pattern before contact
+#: (half of t_b) and the first contact, then half of the run and its end.
+TIMES = {"quick": "0.15,0.3,0.5,1.0", "full": "0.5tb,1tb,0.5,1.0"}
+
+
+def half_tb(frames: list[dict], times: np.ndarray, t_b: float) -> dict:
+    """:func:`shape_character` of the frame nearest t_b / 2 (the buckling pattern)."""
+    k = int(np.argmin(np.abs(times - 0.5 * t_b)))
+    return {"t": float(times[k]), **shape_character(frames[k]["x"])}
+
+
+def frame_times(spec: str, t_end: float, t_b: float | None) -> list[float]:
+    """The times of ``--times`` for one run, sorted (entries ``<f>tb`` need a t_b)."""
+    out = []
+    for item in spec.split(","):
+        item = item.strip()
+        if item.endswith("tb"):
+            if t_b is None:
+                raise SystemExit(f"--times {item}: the run has no first contact (t_b)")
+            out.append(float(item[:-2]) * t_b)
+        else:
+            out.append(float(item) * t_end)
+    return sorted(out)
 
 
 def shape_character(x: np.ndarray, lmax: int = 10) -> dict:
-    """Spectral and symmetry measures of a shape from its nodes: the dominant degree and the
-    l = 2 fraction of the shape power (sum over m of r_lm^2, l >= 2), and the relative spread
-    of the two principal moments perpendicular to the symmetry axis (0: axisymmetric)."""
+    """Spectral and symmetry measures of a shape from its nodes: the dominant degree, the
+    l = 2 fraction of the shape power (sum over m of r_lm^2, l >= 2), the fractions of all
+    degrees 2..lmax and their participation number (sum p)^2 / sum p^2 (1: one degree; the
+    number of degrees that share the power evenly), and the relative spread of the two
+    principal moments perpendicular to the symmetry axis (0: axisymmetric)."""
     c = x.mean(axis=0)
     coeff = spectral.fit_coefficients(x, c, lmax)
     S = spectral.power_spectrum(coeff, lmax)
@@ -49,6 +74,8 @@ def shape_character(x: np.ndarray, lmax: int = 10) -> dict:
     w = np.linalg.eigvalsh((x - c).T @ (x - c) / len(x))
     return {"dominant_l": int(2 + np.argmax(power)),
             "l2_power_fraction": float(power[0] / power.sum()),
+            "power_fractions_l2_up": (power / power.sum()).round(4).tolist(),
+            "participation_l": float(power.sum() ** 2 / (power**2).sum()),
             "perpendicular_moment_spread": analysis.moment_spread(x),
             "principal_moments": w.tolist()}
 
@@ -57,8 +84,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", choices=sorted(PRESETS), default="quick")
     ap.add_argument("--gammas", default=GAMMAS)
-    ap.add_argument("--times", default="0.15,0.3,0.5,1.0",
-                    help="fractions of each run's end time to show")
+    ap.add_argument("--times", default=None,
+                    help="frames to show: fractions of each run's end time, or of its first "
+                         "contact with the suffix tb (0.5tb: half of t_b); sorted per row. "
+                         f"Default per preset: {TIMES}")
     ap.add_argument("--collect", action="store_true")
     args = ap.parse_args()
     p = PRESETS[args.preset]
@@ -81,17 +110,20 @@ def main() -> int:
     from PIL import Image
 
     gammas = [float(g) for g in args.gammas.split(",")]
-    fractions = [float(f) for f in args.times.split(",")]
-    fig, axes = plt.subplots(len(gammas), len(fractions),
-                             figsize=(2.6 * len(fractions), 1.5 * len(gammas)), squeeze=False)
+    spec = args.times or TIMES[args.preset]
+    ncol = len(spec.split(","))
+    fig, axes = plt.subplots(len(gammas), ncol,
+                             figsize=(2.6 * ncol, 1.5 * len(gammas)), squeeze=False)
     table = []
     for i, g in enumerate(gammas):
         folder = out / f"gamma_{g:g}"
         files = pictures.frame_files(folder)
         frames = [pictures.load_frame(f) for f in files]
         times = np.array([f["t"] for f in frames])
-        for j, frac in enumerate(fractions):
-            k = int(np.argmin(np.abs(times - frac * times[-1])))
+        ts = analysis.read_timeseries(folder)
+        t_b = analysis.buckling_time(ts)
+        for j, t_show in enumerate(frame_times(spec, float(times[-1]), t_b)):
+            k = int(np.argmin(np.abs(times - t_show)))
             png = folder / "pictures" / f"fig1_{k:04d}.png"
             png.parent.mkdir(exist_ok=True)
             pictures.snapshot(frames[k], png, label=f"t = {frames[k]['t']:.3g}")
@@ -99,11 +131,12 @@ def main() -> int:
             ax.imshow(Image.open(png))
             ax.set_axis_off()
             if j == 0:
-                ax.set_title(f"$\\Gamma = {g:g}$", loc="left", fontsize=9)
-        ts = analysis.read_timeseries(folder)
-        table.append({"gamma": g, "folder": str(folder), "t_b": analysis.buckling_time(ts),
+                tb = "" if t_b is None else f", $t_b$ = {t_b:.3g}"
+                ax.set_title(f"$\\Gamma = {g:g}${tb}", loc="left", fontsize=9)
+        table.append({"gamma": g, "folder": str(folder), "t_b": t_b,
                       "t_end": float(ts["t"][-1]), "E_b_end": float(ts["E_b"][-1]),
-                      "end_shape": shape_character(frames[-1]["x"])})
+                      "end_shape": shape_character(frames[-1]["x"]),
+                      "half_tb_shape": None if t_b is None else half_tb(frames, times, t_b)})
     fig.tight_layout()
     figure = ROOT / "docs" / "figures" / f"snapshots_{args.preset}.png"
     fig.savefig(figure, dpi=150)
