@@ -34,8 +34,14 @@ from membrane_fem import analysis, pictures, spectral
 
 ROOT = Path(__file__).resolve().parents[1]
 GAMMAS = "0.2,2.1,3"
-PRESETS = {"quick": {"vertices": 800, "cutoff": 0.0, "tolerance": 0.1},
-           "full": {"vertices": 3230, "cutoff": 0.15, "tolerance": 0.0}}
+#: Full preset: time.dt_min is absolute, since the default (time.dt / 1000) is 3e-5 at Gamma = 0.2,
+#: and there the relaxation of the initial noise on 3230 vertices (speed 415 at t = 0, whatever
+#: Gamma) needs the move limit's 2.9e-5 for its first step (measured). 1e-7 is below the default
+#: at every Gamma of the figure (1.3e-7 at Gamma = 3); the Gamma = 3 and 2.1 runs, made with
+#: their defaults, never came within 50x of it.
+PRESETS = {"quick": {"vertices": 800, "cutoff": 0.0, "tolerance": 0.1, "extra": []},
+           "full": {"vertices": 3230, "cutoff": 0.15, "tolerance": 0.0,
+                    "extra": ["time.dt_min=1e-7"]}}
 #: Default frames: the quick figure's, and for the full one the buckling pattern before contact
 #: (half of t_b) and the first contact, then half of the run and its end.
 TIMES = {"quick": "0.15,0.3,0.5,1.0", "full": "0.5tb,1tb,0.5,1.0"}
@@ -98,7 +104,7 @@ def main() -> int:
         for s in (f"mesh.vertices={p['vertices']}", f"contact.cutoff={p['cutoff']}",
                   "contact.implicit=true", "solver.lagged_lu=true",
                   "time.scheme=extrapolated", f"time.tolerance={p['tolerance']}",
-                  "output.every=5"):
+                  "output.every=5", *p["extra"]):
             cmd += ["--set", s]
         if subprocess.run(cmd).returncode:
             print("some runs failed; drawing the others", file=sys.stderr)
