@@ -3,21 +3,22 @@
 Quick preset (800 vertices, error-controlled steps, end time 0.1 / Gamma^2; about half an hour
 on one core for the three runs); full preset: the paper's protocol (3230 vertices, r_c = 0.15,
 the paper's fixed dt = 0.0012 / Gamma^2 under the move limit). The error control is not used
-on the full mesh: from the noise, it resolves the relaxation of the mesh-scale modes, which
-are 16x stiffer on 3230 vertices than on 800, and at Gamma = 3 it held dt ~ 1e-5 (a tenth of
-the paper's) to t = 6e-4, i.e. ~900 steps for the run (docs/analysis.md):
+on the full mesh: from the noise it resolves the relaxation of the mesh-scale modes and the
+fast collapse, and at Gamma = 3 it held dt at 0.9-1.7e-5 (an eighth of the paper's) to
+t = 6e-4, i.e. ~900 steps for the run against the fixed-step run's 218 (docs/analysis.md):
 
     ./mf python scripts/fig_snapshots.py --preset quick
-    ./mf python scripts/fig_snapshots.py --preset full     # about an hour for the three runs
-    ./mf python scripts/fig_snapshots.py --collect         # only draw existing runs
+    ./mf python scripts/fig_snapshots.py --preset full     # about an hour (62 min here)
+    ./mf python scripts/fig_snapshots.py --preset full --collect   # only draw existing runs
 
 Runs go to results/snapshots_<preset>/gamma_<G> (scripts/sweep.py: resumable); the figure to
 docs/figures/snapshots_<preset>.png with, in each row, the frames nearest to the times
-``--times`` (fractions of the run's end time; whole shape and the cut half), and the numbers
-to docs/benchmarks/snapshots_<preset>.json: for each Gamma t_b, the end time, E_b at the end,
-and the end shape's spectral character (the power fraction of l = 2 and the dominant l, from
-the least-squares spherical-harmonic fit of the nodes) and its axial symmetry (the spread of
-the two principal moments perpendicular to the symmetry axis).
+``--times`` (fractions of the run's end time or of its t_b; whole shape and the cut half),
+and the numbers to docs/benchmarks/snapshots_<preset>.json: for each Gamma t_b, the end time,
+E_b at the end, and for the end frame and the frame at t_b / 2 the spectral character (the
+power fractions of l = 2..10, the dominant l and the participation number, from the
+least-squares spherical-harmonic fit of the nodes) and the axial symmetry (the spread of the
+two principal moments perpendicular to the symmetry axis).
 """
 
 from __future__ import annotations
@@ -35,8 +36,8 @@ from membrane_fem import analysis, pictures, spectral
 ROOT = Path(__file__).resolve().parents[1]
 GAMMAS = "0.2,2.1,3"
 #: Full preset: time.dt_min is absolute, since the default (time.dt / 1000) is 3e-5 at Gamma = 0.2,
-#: and there the relaxation of the initial noise on 3230 vertices (speed 415 at t = 0, whatever
-#: Gamma) needs the move limit's 2.9e-5 for its first step (measured). 1e-7 is below the default
+#: and there the relaxation of the initial noise on 3230 vertices (speed 415 in the first solve)
+#: needs the move limit's 2.9e-5 for its first step (measured). 1e-7 is below the default
 #: at every Gamma of the figure (1.3e-7 at Gamma = 3); the Gamma = 3 and 2.1 runs, made with
 #: their defaults, never came within 50x of it.
 PRESETS = {"quick": {"vertices": 800, "cutoff": 0.0, "tolerance": 0.1, "extra": []},
