@@ -256,9 +256,15 @@ class Simulation:
                 why = f"speed {move / dt:.3g}"
                 dt = 0.9 * dt * max_move / move
             if dt < dt_min:
+                if why.endswith("invert"):
+                    hint = ("the mesh is too distorted for the motion" +
+                            ("" if self.redistribution else "; try mesh.redistribute = true"))
+                else:
+                    hint = "the shape is moving too fast for the mesh"
+                    if step == 0:  # e.g. the mesh-scale modes of the initial noise
+                        hint += "; if this is a start-up transient, lower time.dt_min"
                 raise RunFailure(step, t, f"the step limiter needs dt = {dt:.3g} < time.dt_min "
-                                          f"= {dt_min:.3g} ({why}); the shape is moving too "
-                                          "fast for the mesh")
+                                          f"= {dt_min:.3g} ({why}); {hint}")
         raise RunFailure(step, t, "the step limiter did not settle in 20 solves")
 
     def _solve(self, step: int, t: float, dt: float, load: tuple[np.ndarray, Any] | None,

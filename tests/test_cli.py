@@ -139,3 +139,22 @@ def test_blow_up_stops_cleanly(tmp_path):
     rows = _rows(out / "timeseries.csv")
     assert len(rows) == status["rows"] and all(np.isfinite(v) for v in rows[-1].values())
     assert (out / "shapes.bp").is_dir()
+
+
+def test_start_up_transient_below_dt_min_says_what_to_do(tmp_path):
+    """From strong noise at a small Gamma the first solve moves fast, and the move limit needs
+    dt below time.dt_min: the stop names the remedy, and with it the same run goes on (the
+    Gamma = 0.2 Fig. 1 run on 3230 vertices met this at the default dt_min)."""
+    args = ["--set", "gamma=0.2", "--set", "mesh.vertices=412", "--set", "contact.cutoff=0",
+            "--set", "time.dt=0.03", "--set", "time.t_end=0.03", "--set",
+            "initial.amplitude=0.01", "--no-progress"]
+    out = tmp_path / "stall"
+    r = _cli("run", "collapse", "--out", str(out), *args, "--set", "time.dt_min=0.003")
+    assert r.returncode == 3, r.stderr
+    status = json.loads((out / "status.json").read_text())
+    assert status["step"] == 0 and "lower time.dt_min" in status["cause"]
+    ok = tmp_path / "ok"
+    r = _cli("run", "collapse", "--out", str(ok), *args, "--set", "time.dt_min=1e-5")
+    assert r.returncode == 0, r.stderr
+    rows = _rows(ok / "timeseries.csv")
+    assert min(row["dt"] for row in rows) < 0.003 and rows[-1]["t"] == pytest.approx(0.03)
