@@ -95,3 +95,56 @@ def test_growth_rate_unchanged():
     lag = mode_rate(4, 1.0, 4e-4, 412, 20, 3, amplitude=1e-3)
     ale = mode_rate(4, 1.0, 4e-4, 412, 20, 3, amplitude=1e-3, redistribute=True)
     assert abs(ale / lag - 1) < 5e-3, (lag, ale, float(growth_rate_theory(4, 1.0)))
+
+
+def test_frozen_nodes_stay_and_the_rest_is_smoothed(comm):
+    """The fallback of a pass that would invert cells (membrane_fem/run.py): the nodes of the
+    given cells and of the cells around them stay exactly, every other node still moves."""
+    mesh = _twisted_sphere(comm, vertices=412)
+    red = TangentialRedistribution(mesh, strength=0.3)
+    cells = np.zeros(len(red.dofmap), dtype=bool)
+    if comm.rank == 0:
+        cells[0] = True
+    frozen = red.frozen_nodes(cells)
+    n_frozen = comm.allreduce(int(frozen[: red.imap.size_local].sum()), op=MPI.SUM)
+    assert 15 <= n_frozen <= 80  # one cell's 6 nodes and the ring of cells around them
+    x0 = mesh.geometry.x.copy()
+    red.apply(frozen=frozen)
+    move = np.linalg.norm(mesh.geometry.x - x0, axis=1)
+    assert move[frozen].max(initial=0.0) < 1e-13
+    free = comm.allreduce(float(move[~frozen].max(initial=0.0)), op=MPI.MAX)
+    assert free > 1e-3
+
+
+def test_redistribution_retries_with_the_inverting_cells_frozen(monkeypatch):
+    """A pass that inverts cells is not dropped: it is retried with the nodes around them kept,
+    and only a pass that still inverts after the retries is rejected."""
+    from membrane_fem import scene as sc
+    from membrane_fem.run import REDISTRIBUTION_RETRIES, Simulation
+
+    scene = sc.load("relax", sc.parse_set(["mesh.vertices=412", "mesh.redistribute=true",
+                                           "initial.kind=noise", "initial.amplitude=0.01"]))
+    sim = Simulation(scene, MPI.COMM_WORLD)
+    real = sim.inversion.bad_cells
+    calls = {"n": 0}
+
+    def first_pass_inverts_cell_0():
+        calls["n"] += 1
+        bad = real().copy()
+        if calls["n"] == 1:
+            bad[0] = True
+        return bad
+
+    monkeypatch.setattr(sim.inversion, "bad_cells", first_pass_inverts_cell_0)
+    x0 = sim.mesh.geometry.x.copy()
+    sim.redistribute()
+    assert calls["n"] == 2 and sim.redistribution_rejected == 0 and sim.redistribution_move > 0
+    kept = sim.redistribution.frozen_nodes(np.arange(len(sim.redistribution.dofmap)) == 0)
+    assert np.abs(sim.mesh.geometry.x[kept] - x0[kept]).max() < 1e-13
+
+    monkeypatch.setattr(sim.inversion, "bad_cells", lambda: np.ones(len(real()), dtype=bool))
+    x1 = sim.mesh.geometry.x.copy()
+    sim.redistribute()
+    assert sim.redistribution_rejected == 1 and sim.redistribution_move == 0.0
+    assert np.array_equal(sim.mesh.geometry.x, x1)
+    assert REDISTRIBUTION_RETRIES >= 1
