@@ -111,10 +111,6 @@ class InversionCheck:
 
     def count(self) -> int:
         """Global number of inverted elements."""
-        return self.mesh.comm.allreduce(int(self.bad_cells().sum()), op=MPI.SUM)
-
-    def bad_cells(self) -> np.ndarray:
-        """Inverted or collapsed elements among this rank's owned cells (bool per cell)."""
         mesh = self.mesh
         g = geometry_dofmap(mesh)[: owned_cells(mesh)]
         xc = mesh.geometry.x[g]  # (m, ndofs, 3)
@@ -124,7 +120,7 @@ class InversionCheck:
         nrm = np.cross(j1, j2)
         bad = np.any(np.einsum("mpk,mk->mp", nrm, flat) <= 0.0, axis=1)
         bad |= triangle_quality(xc[:, :3]) < self.min_quality
-        return bad
+        return mesh.comm.allreduce(int(bad.sum()), op=MPI.SUM)
 
 
 def owned_vertex_positions(mesh: dmesh.Mesh) -> np.ndarray:

@@ -159,41 +159,14 @@ class TangentialRedistribution:
         out[~moved] = x[~moved]
         return out
 
-    def frozen_nodes(self, cells: np.ndarray) -> np.ndarray:
-        """Geometry nodes (bool, owned and ghost) of the given owned cells (bool per owned cell)
-        and of every cell that shares a node with them, the same on every rank."""
-        hit = np.zeros(self.nn)
-        hit[self.dofmap[cells].ravel()] = 1.0
-        hit = self._complete(hit) > 0
-        ring = hit[self.dofmap].any(axis=1)  # the cells touching them
-        out = np.zeros(self.nn)
-        out[self.dofmap[ring].ravel()] = 1.0
-        return self._complete(out) > 0
-
-    def _complete(self, values: np.ndarray) -> np.ndarray:
-        """A per-node sum completed over ranks (owned and ghost)."""
-        vec = la.vector(self.imap, 1)
-        vec.array[:] = values
-        vec.scatter_reverse(la.InsertMode.add)
-        vec.scatter_forward()
-        return vec.array.copy()
-
-    def apply(self, frozen: np.ndarray | None = None) -> RedistributionResult:
-        """One redistribution pass on the current geometry (in place).
-
-        Args:
-            frozen: Nodes (bool over owned and ghost geometry nodes, e.g. from
-                :meth:`frozen_nodes`) that stay where they are; their neighbours' targets
-                still see them.
-        """
+    def apply(self) -> RedistributionResult:
+        """One redistribution pass on the current geometry (in place)."""
         x = self.mesh.geometry.x
         n = self.normals()
         d = self.vertex_targets() - x
         d -= np.sum(d * n, axis=1, keepdims=True) * n
         d[~self.is_vertex] = 0.0
         d *= self.omega
-        if frozen is not None:
-            d[frozen] = 0.0
         # edge nodes: to the middle of the chord of their moved end vertices
         xv = x + d
         mids = 0.5 * (xv[self.dofmap[:, _EDGE_ENDS[:, 0]]] + xv[self.dofmap[:, _EDGE_ENDS[:, 1]]])
@@ -201,8 +174,6 @@ class TangentialRedistribution:
         e = c - x
         e -= np.sum(e * n, axis=1, keepdims=True) * n
         e[self.is_vertex] = 0.0
-        if frozen is not None:
-            e[frozen] = 0.0
         x_new = self._on_old_surface(d + e)
         move = np.linalg.norm(x_new - x, axis=1)[: self.imap.size_local]
         x[:] = x_new

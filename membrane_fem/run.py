@@ -55,10 +55,6 @@ AREA_FEEDBACK_DEADBAND = 1e-6
 #: 1.6e-14 relative (3230 vertices; docs/formulation.md); the estimate is unresolved below this.
 ENERGY_ROUNDOFF = 1e-13
 
-#: A redistribution pass that inverts cells is retried with the nodes around them kept in place,
-#: up to this many times (each retry adds the newly inverted cells); then the pass is dropped.
-REDISTRIBUTION_RETRIES = 3
-
 log = get_logger()
 
 #: Set by a signal handler (membrane_fem.cli: SIGTERM, SIGINT); the time loop checks it once per
@@ -477,23 +473,13 @@ class Simulation:
         if self.redistribution is None:
             return
         tick = time.perf_counter()
-        x = self.mesh.geometry.x
-        x_prev = x.copy()
-        frozen = None
-        for _ in range(REDISTRIBUTION_RETRIES + 1):
-            res = self.redistribution.apply(frozen=frozen)
-            bad = self.inversion.bad_cells()
-            if not self.comm.allreduce(bool(bad.any()), op=MPI.LOR):
-                self.redistribution_move = res.max_move
-                break
-            # In a tight fold the pass inverts cells (the P2 edge nodes of strongly curved
-            # cells moved back to their chords): keep the nodes around those cells, move the
-            # rest (measured: Gamma = 1, 800 vertices, t = 0.47 - 0.72, docs/robustness.md)
-            x[:] = x_prev
-            more = self.redistribution.frozen_nodes(bad)
-            frozen = more if frozen is None else frozen | more
-        else:
+        x_prev = self.mesh.geometry.x.copy()
+        res = self.redistribution.apply()
+        if self.inversion.count():  # never in practice: smoothing toward equilateral cells
+            self.mesh.geometry.x[:] = x_prev
             self.redistribution_rejected += 1
+        else:
+            self.redistribution_move = res.max_move
         self.solver.timings["redistribute"] += time.perf_counter() - tick
 
     def observe(self, step: int, t: float, dt: float) -> dict[str, float]:
