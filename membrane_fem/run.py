@@ -475,7 +475,8 @@ class Simulation:
         tick = time.perf_counter()
         x_prev = self.mesh.geometry.x.copy()
         res = self.redistribution.apply()
-        if self.inversion.count():  # never in practice: smoothing toward equilateral cells
+        # this happens in tight folds (docs/robustness.md: Gamma = 1, 800 vertices, t > 0.47)
+        if self.inversion.count():
             self.mesh.geometry.x[:] = x_prev
             self.redistribution_rejected += 1
         else:
