@@ -327,7 +327,9 @@ class Simulation:
         v = self.solver.v.x.array
         x0 = x.copy()
         if self.scene["time.tolerance"]:
-            f0 = self.free_energy(curvature=False)  # kappa is that of X^n after the solves
+            # kappa is that of X^n after the solves, and E_c that of the step's load, which
+            # solve_step evaluated at X^n (the contact module's last evaluation: held() is its)
+            f0 = self.free_energy(curvature=False, contact=self.contact_result)
             held = self.contact.held() if self.contact is not None else None
         v[:] = self._v_euler
         self.solver.move(dt)
@@ -350,17 +352,18 @@ class Simulation:
                 raise RunFailure(step + 1, t + dt, f"{ninv} inverted element(s) after the two "
                                                    "half steps; try a smaller time.dt")
 
-    def free_energy(self, curvature: bool = True,
-                    hold: mcontact.ContactSet | None = None) -> float:
+    def free_energy(self, curvature: bool = True, hold: mcontact.ContactSet | None = None,
+                    contact: mcontact.ContactResult | None = None) -> float:
         """E_b + E_p + E_c of the current shape (the curvature is updated first unless
-        ``curvature`` is False; E_c with the subdivision and pairs ``hold`` if given)."""
+        ``curvature`` is False; E_c with the subdivision and pairs ``hold`` if given, or taken
+        from ``contact``, an evaluation already made at this shape)."""
         s = self.solver
         if curvature:
             s.update_curvature()
         e = s.energies()
         f = e["E_b"] + e["E_p"]
         if self.contact is not None:
-            f += self.contact.evaluate(hold=hold).energy
+            f += (contact or self.contact.evaluate(hold=hold)).energy
         return f
 
     def _energy_error(self, f0: float, x_euler: np.ndarray, x_half: np.ndarray,
