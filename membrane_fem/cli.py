@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     from membrane_fem.log import get_logger
     from membrane_fem.output import OutputError, prepare_folder
     from membrane_fem.checkpoint import CheckpointError
-    from membrane_fem.run import RunFailure, Simulation
+    from membrane_fem.run import RunFailure, Simulation, run_scene
 
     log = get_logger()
     comm = MPI.COMM_WORLD
@@ -79,16 +79,20 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _terminate)
     signal.signal(signal.SIGINT, _terminate)
     try:
-        sim.run(out, progress=not args.no_progress)
+        run_scene(sim, out, progress=not args.no_progress)
     except RunFailure:
+        return 3
+    except MeshError as e:  # a remesh that did not give a valid surface
+        log.error("run stopped: %s; the checkpoint before it is unchanged", e)
         return 3
     except KeyboardInterrupt:
         return 130
     return 0
 
 
-#: Keys a resume may change: extending the run, and nothing that alters its past.
-RESUMABLE = ("time.t_end", "time.max_steps")
+#: Keys a resume may change: extending the run, remeshing from now on; nothing that alters its
+#: past.
+RESUMABLE = ("time.t_end", "time.max_steps", "mesh.remesh_quality", "mesh.remesh_edge")
 
 
 def _resume(args, comm):

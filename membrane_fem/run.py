@@ -10,6 +10,10 @@ For n = 0, 1, ..., N (t^n = n dt):
   6. with mesh.redistribute: move the nodes tangentially along the new surface toward
      equilateral cells (membrane_fem/redistribute.py); the shape is unchanged to interpolation
      accuracy. Quality is monitored every step (min_quality).
+  7. with mesh.remesh_quality > 0: when the min quality falls below it, the state is
+     checkpointed, the shape is given a new connectivity (membrane_fem/remesh.py) and the run
+     goes on from that checkpoint (``run_scene``); a step-limiter stop for an element that would
+     invert is handled the same way, from the last checkpoint.
 A failed solve, non-finite values or an inverted element stop the run; the last good state X^n
 is written to the shape series and ``status.json`` names the step and the cause.
 """
@@ -33,9 +37,9 @@ from meshes.check import MeshError
 from membrane_fem import checkpoint
 from membrane_fem import contact as mcontact
 from membrane_fem import spectral
-from membrane_fem.geometry import (InversionCheck, create_surface_mesh, gather_surface,
-                                   geometry_order, mean_edge_length, min_quality,
-                                   owned_vertex_positions)
+from membrane_fem.geometry import (InversionCheck, create_surface_mesh, equilateral_edge,
+                                   gather_surface, geometry_order, mean_edge_length,
+                                   min_quality, owned_vertex_positions)
 from membrane_fem.intersect import self_intersections
 from membrane_fem.log import get_logger
 from membrane_fem.output import RunOutput
@@ -68,11 +72,24 @@ def request_stop(signum: int) -> None:
 
 
 class RunFailure(RuntimeError):
-    """A run stopped by a failed solve, non-finite values or an inverted element."""
+    """A run stopped by a failed solve, non-finite values or an inverted element.
 
-    def __init__(self, step: int, t: float, cause: str) -> None:
+    ``mesh_failure`` marks a stop that a new connectivity may cure (an element would invert).
+    """
+
+    def __init__(self, step: int, t: float, cause: str, mesh_failure: bool = False) -> None:
         super().__init__(f"step {step} (t = {t:.6g}): {cause}")
         self.step, self.t, self.cause = step, t, cause
+        self.mesh_failure = mesh_failure
+
+
+class RemeshRequested(Exception):
+    """The mesh quality fell below ``mesh.remesh_quality``; the state of ``step`` is in the
+    checkpoint, which :func:`remesh_checkpoint` replaces by a remeshed one."""
+
+    def __init__(self, step: int, t: float, quality: float) -> None:
+        super().__init__(f"step {step} (t = {t:.6g}): min quality {quality:.3g}")
+        self.step, self.t, self.quality = step, t, quality
 
 
 def build_mesh(comm: MPI.Comm, scene: dict[str, Any]):
@@ -192,6 +209,12 @@ class Simulation:
             self.columns.append("redistribution_move")
         self.redistribution_move = 0.0
         self.redistribution_rejected = 0
+        # the remesh target is fixed once, from the mesh the run started with
+        self.remesh_h = float(scene["mesh.remesh_edge"]) or (
+            float(resume["remesh_h"]) if resume is not None and "remesh_h" in resume
+            else equilateral_edge(self.mesh))
+        self.remeshes = int(resume["remeshes"]) if resume is not None and "remeshes" in resume \
+            else 0
         self.extrapolation_rejected = 0
         self.steps_rejected = 0  # by the error control (time.tolerance)
         self.steps_unresolved = 0  # accepted with an estimate below round-off (ENERGY_ROUNDOFF)
@@ -264,7 +287,8 @@ class Simulation:
                     if step == 0:  # e.g. the mesh-scale modes of the initial noise
                         hint += "; if this is a start-up transient, lower time.dt_min"
                 raise RunFailure(step, t, f"the step limiter needs dt = {dt:.3g} < time.dt_min "
-                                          f"= {dt_min:.3g} ({why}); {hint}")
+                                          f"= {dt_min:.3g} ({why}); {hint}",
+                                 mesh_failure=why.endswith("invert"))
         raise RunFailure(step, t, "the step limiter did not settle in 20 solves")
 
     def _solve(self, step: int, t: float, dt: float, load: tuple[np.ndarray, Any] | None,
@@ -350,7 +374,8 @@ class Simulation:
             if ninv:
                 x[:] = x0
                 raise RunFailure(step + 1, t + dt, f"{ninv} inverted element(s) after the two "
-                                                   "half steps; try a smaller time.dt")
+                                                   "half steps; try a smaller time.dt",
+                                 mesh_failure=True)
 
     def free_energy(self, curvature: bool = True, hold: mcontact.ContactSet | None = None,
                     contact: mcontact.ContactResult | None = None) -> float:
@@ -608,16 +633,22 @@ class Simulation:
                     last_frame = step
                     surface = self.frame(writer, step, t, segment)
                 stop = self.comm.allreduce(STOP_REQUESTED["signal"] is not None, op=MPI.LOR)
-                if writer and (frame_step or stop) and self.scene["output.checkpoints"]:
+                remesh = (writer is not None and 0.0 < row["min_quality"]
+                          < self.scene["mesh.remesh_quality"] and step != resumed_step
+                          and not final)
+                if writer and (frame_step or stop or remesh) and self.scene["output.checkpoints"]:
                     checkpoint.write(out, self.mesh, surface=surface, state={
                         "step": step, "t": t, "dt_trial": dt_trial, "area0": self.area0,
                         "solves": self.solves, "max_intersections": self.max_intersections,
                         "rows": writer.nrows, "frames": writer.nframes, "segment": segment,
-                        "order": geometry_order(self.mesh)})
+                        "order": geometry_order(self.mesh), "remesh_h": self.remesh_h,
+                        "remeshes": self.remeshes})
                     last_checkpoint = {"step": step, "t": t}
                 bar.update(t, row)
                 if stop:  # every rank here together, X^n and its row complete
                     raise KeyboardInterrupt(f"signal {STOP_REQUESTED['signal']}")
+                if remesh and last_checkpoint and last_checkpoint["step"] == step:
+                    raise RemeshRequested(step, t, row["min_quality"])
                 if final:
                     break
                 if step + 1 > self.scene["time.max_steps"]:
@@ -640,7 +671,7 @@ class Simulation:
                     self.mesh.geometry.x[:] = x_prev
                     raise RunFailure(step + 1, t + dt,
                                      f"{ninv} inverted element(s) after the update; try a "
-                                     "smaller time.dt or a finer mesh")
+                                     "smaller time.dt or a finer mesh", mesh_failure=True)
                 self.redistribute()
                 step += 1
                 # t^n = n dt exactly while the nominal step is used (no round-off drift)
@@ -657,6 +688,16 @@ class Simulation:
             if writer:
                 writer.status("failed", step=e.step, t=e.t, cause=e.cause,
                               last_good_t=t, rows=writer.nrows)
+                writer.close()
+            if shapes:
+                shapes.close()
+            raise
+        except RemeshRequested as e:  # the checkpoint of this very step was just written
+            bar.close()
+            log.info("step %d (t = %.6g): min quality %.3g < mesh.remesh_quality = %.3g: "
+                     "remeshing", e.step, e.t, e.quality, self.scene["mesh.remesh_quality"])
+            if writer:
+                writer.status("remeshing", step=e.step, t=e.t, rows=writer.nrows)
                 writer.close()
             if shapes:
                 shapes.close()
@@ -692,6 +733,55 @@ class Simulation:
             shapes.close()
         log.info("finished %d steps to t = %.6g in %.1f s", step, t, wall)
         return rows
+
+
+def run_scene(sim: Simulation, out: Path | None, progress: bool = True,
+              max_remeshes: int = 1000) -> Simulation:
+    """``sim.run(out)``, remeshing whenever the run asks for it (``mesh.remesh_quality``).
+
+    A :class:`RemeshRequested` (quality below the threshold; the checkpoint is of that step) or
+    a step-limiter stop for an element that would invert (the last checkpoint, at most
+    ``output.every`` steps back) replaces the checkpoint by a remeshed one
+    (:func:`membrane_fem.remesh.remesh_checkpoint`) and resumes from it: the time series goes on
+    in the same folder, each mesh writes its own shape segment. A mesh failure that comes back
+    before the next checkpoint after a remesh stops the run as before.
+
+    Returns:
+        The simulation of the last mesh.
+    """
+    from membrane_fem.remesh import remesh_checkpoint
+
+    comm = sim.comm
+    last = -1  # step of the last remeshed checkpoint
+    while True:
+        try:
+            sim.run(out, progress=progress)
+            return sim
+        except RemeshRequested as e:
+            at = e.step
+        except RunFailure as e:
+            if not (e.mesh_failure and sim.scene["mesh.remesh_quality"] > 0 and out is not None
+                    and sim.scene["output.checkpoints"]):
+                raise
+            at = int(checkpoint.read(out, comm)["step"])
+            if at <= last:
+                raise
+            log.info("remeshing the checkpoint of step %d to get past the stop", at)
+        if sim.remeshes >= max_remeshes:
+            raise RunFailure(at, float("nan"), f"{max_remeshes} remeshes reached")
+        result = remesh_checkpoint(out, comm, h=sim.remesh_h)
+        log.info("remesh %d at step %d: %d -> %d vertices (h = %.4g), min quality %.3f -> "
+                 "%.3f, area %+.2e, volume %+.2e (relative)", sim.remeshes + 1, at,
+                 result.vertices_before, result.vertices_after, result.h,
+                 result.quality_before, result.quality_after,
+                 result.area_after / result.area_before - 1.0,
+                 result.volume_after / result.volume_before - 1.0)
+        if result.quality_after <= sim.scene["mesh.remesh_quality"]:
+            raise RunFailure(at, float("nan"), f"remeshing reached min quality "
+                                               f"{result.quality_after:.3g} only, not above "
+                                               f"mesh.remesh_quality")
+        last = at
+        sim = Simulation(sim.scene, comm, resume=checkpoint.read(out, comm))
 
 
 #: Automatic contact cutoff in units of the rest gap (paper's mesh: 2.25 x 0.067 R = 0.15 R).

@@ -54,6 +54,13 @@ KEYS: dict[str, Key] = {
                                       "a number in (0, 1]",
                                       doc="fraction of the vertex smoothing correction applied "
                                           "per step"),
+    "mesh.remesh_quality": Key(float, 0.0, lambda q: math.isfinite(q) and 0.0 <= q <= 0.6,
+                               "a number in [0, 0.6]",
+                               doc="remesh the shape (new connectivity, membrane_fem/remesh.py) "
+                                   "when the min triangle quality falls below this; 0: never"),
+    "mesh.remesh_edge": Key(float, 0.0, lambda h: math.isfinite(h) and h >= 0.0, ">= 0",
+                            doc="target edge length of a remesh; 0: the equilateral edge of "
+                                "the current area and vertex count"),
     "initial.kind": Key(str, "sphere", choices=("sphere", "mode", "noise")),
     "initial.l": Key(int, 2, lambda n: 0 <= n <= 200, "an integer in [0, 200]"),
     "initial.m": Key(int, 0),

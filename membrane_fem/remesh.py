@@ -1,0 +1,240 @@
+"""Remeshing of a P2 surface: a new triangulation of the same curved shape (rank 0, numpy).
+
+The model's state is the shape alone (docs/formulation.md: the tension is a Lagrange multiplier
+and the curvature is recomputed from X every step), so a run may swap its mesh for another one
+of the same surface and go on. Tangential redistribution (:mod:`membrane_fem.redistribute`)
+keeps the connectivity; a narrowing neck, where the flow squeezes the ring of cells around it,
+needs fewer cells around the neck, i.e. a new connectivity. This module makes it:
+
+1. The corner triangles (the P1 mesh of the vertices) are remeshed isotropically to a target
+   edge length h with Botsch & Kobbelt's split / collapse / flip / smooth iteration
+   (gpytoolbox ``remesh_botsch``, its vertices projected back onto the corner triangles).
+2. Every new vertex and every new edge's chord midpoint is lifted onto the *curved* surface:
+   its closest point on the old corner triangles gives a cell c and barycentric coordinates
+   (l0, l1, l2), and the point is placed at X_c(l1, l2), the old cell's P2 map. The lift is
+   continuous across cells (the P2 maps agree on shared edges), so the new mesh interpolates the
+   old curved surface, and every new node lies on it.
+3. The new cells are written in basix P2 order (corners, then edges 12, 02, 01).
+
+The default target h = sqrt(2 A / (sqrt(3) N)) is the edge of an equilateral triangulation with
+the current area A and vertex count N, so the resolution stays what the run started with.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from meshes.check import MeshError, check_closed_oriented
+
+#: Local corner pairs of the edge nodes in basix P2 order (columns 3, 4, 5: edges 12, 02, 01).
+_EDGE_ENDS = np.array([[1, 2], [0, 2], [0, 1]])
+
+
+@dataclasses.dataclass(frozen=True)
+class RemeshResult:
+    """The new P2 surface and what the remeshing changed (units R)."""
+
+    x: np.ndarray  # (n, 3) node coordinates
+    cells: np.ndarray  # (m, 6) basix P2 connectivity
+    h: float  # target edge length
+    vertices_before: int
+    vertices_after: int
+    quality_before: float  # min corner-triangle quality
+    quality_after: float
+    area_before: float  # of the curved (P2) surfaces
+    area_after: float
+    volume_before: float
+    volume_after: float
+
+
+def p2_basis(r: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """The six P2 basis functions (basix order) at reference points; shape r.shape + (6,)."""
+    l0, l1, l2 = 1.0 - r - s, r, s
+    return np.stack([l0 * (2 * l0 - 1), l1 * (2 * l1 - 1), l2 * (2 * l2 - 1),
+                     4 * l1 * l2, 4 * l0 * l2, 4 * l0 * l1], axis=-1)
+
+
+def _p2_basis_grad(r: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    l0, l1, l2 = 1.0 - r - s, r, s
+    dr = np.stack([-(4 * l0 - 1), 4 * l1 - 1, 0 * r, 4 * l2, -4 * l2, 4 * (l0 - l1)], axis=-1)
+    ds = np.stack([-(4 * l0 - 1), 0 * r, 4 * l2 - 1, 4 * l1, 4 * (l0 - l2), -4 * l1], axis=-1)
+    return dr, ds
+
+
+#: Strang-Fix 6-point rule, exact for degree 4 on the reference triangle (weights sum to 1/2).
+_QR = np.array([[0.816847572980459, 0.091576213509771], [0.091576213509771, 0.816847572980459],
+                [0.091576213509771, 0.091576213509771], [0.108103018168070, 0.445948490915965],
+                [0.445948490915965, 0.108103018168070], [0.445948490915965, 0.445948490915965]])
+_QW = np.array([0.109951743655322] * 3 + [0.223381589678011] * 3) / 2.0
+
+
+def area_volume(x: np.ndarray, cells: np.ndarray) -> tuple[float, float]:
+    """Area and enclosed volume (1/3) int X.n dA of a P2 (or P1) surface, by quadrature."""
+    if cells.shape[1] == 3:
+        a, b, c = x[cells[:, 0]], x[cells[:, 1]], x[cells[:, 2]]
+        cr = np.cross(b - a, c - a)
+        return (float(0.5 * np.linalg.norm(cr, axis=1).sum()),
+                float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0))
+    xc = x[cells]  # (m, 6, 3)
+    phi = p2_basis(_QR[:, 0], _QR[:, 1])  # (q, 6)
+    dr, ds = _p2_basis_grad(_QR[:, 0], _QR[:, 1])
+    X = np.einsum("qd,mdk->mqk", phi, xc)
+    j = np.cross(np.einsum("qd,mdk->mqk", dr, xc), np.einsum("qd,mdk->mqk", ds, xc))
+    area = float(np.einsum("q,mq->", _QW, np.linalg.norm(j, axis=2)))
+    volume = float(np.einsum("q,mq->", _QW, np.einsum("mqk,mqk->mq", X, j)) / 3.0)
+    return area, volume
+
+
+def _quality(x: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    a, b, c = x[tris[:, 0]], x[tris[:, 1]], x[tris[:, 2]]
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    s = ((b - a) ** 2).sum(1) + ((c - b) ** 2).sum(1) + ((a - c) ** 2).sum(1)
+    return 4.0 * np.sqrt(3.0) * area / np.maximum(s, 1e-300)
+
+
+#: The four flat sub-triangles of a P2 cell through its six nodes (local indices, same
+#: orientation as the cell), and the reference coordinates of the six nodes.
+_SUB = np.array([[0, 5, 4], [5, 1, 3], [4, 3, 2], [5, 3, 4]])
+_REF = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [0.0, 0.5], [0.5, 0.0]])
+
+
+def split_p2(cells: np.ndarray) -> np.ndarray:
+    """The flat triangulation through all P2 nodes: four sub-triangles per cell, (4m, 3)."""
+    return cells[:, _SUB].reshape(-1, 3)
+
+
+def _lift(points: np.ndarray, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Points near the P2 surface (x, cells) lifted onto it through their closest points on its
+    flat sub-triangles (:func:`split_p2`): the closest point's barycentric coordinates in its
+    sub-triangle give reference coordinates (r, s) in the parent cell, where the cell's P2 map
+    is evaluated."""
+    import gpytoolbox
+
+    sub = split_p2(cells)
+    _, face, _ = gpytoolbox.squared_distance(points, x, F=sub, use_cpp=True)
+    face = np.asarray(face, dtype=np.int64)
+    a, b, c = x[sub[face, 0]], x[sub[face, 1]], x[sub[face, 2]]
+    # barycentric coordinates of the closest point (the projection, clamped to the triangle)
+    e1, e2, p = b - a, c - a, points - a
+    d11, d12, d22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
+    p1, p2 = (p * e1).sum(1), (p * e2).sum(1)
+    det = np.maximum(d11 * d22 - d12 * d12, 1e-300)
+    u = np.clip((d22 * p1 - d12 * p2) / det, 0.0, 1.0)
+    w = np.clip((d11 * p2 - d12 * p1) / det, 0.0, 1.0)
+    over = u + w > 1.0
+    u[over], w[over] = u[over] / (u[over] + w[over]), w[over] / (u[over] + w[over])
+    cell, k = face // 4, face % 4
+    ref = _REF[_SUB[k]]  # (p, 3, 2): the sub-triangle's corners in the cell's reference
+    rs = (1 - u - w)[:, None] * ref[:, 0] + u[:, None] * ref[:, 1] + w[:, None] * ref[:, 2]
+    return np.einsum("pd,pdk->pk", p2_basis(rs[:, 0], rs[:, 1]), x[cells[cell]])
+
+
+def remesh(x: np.ndarray, cells: np.ndarray, *, h: float | None = None,
+           iterations: int = 10) -> RemeshResult:
+    """A new P2 mesh of the curved surface (x, cells), with edges near ``h``.
+
+    Args:
+        x: Node coordinates (all P2 nodes), shape (n, 3).
+        cells: Basix P2 connectivity, shape (m, 6), outward oriented.
+        h: Target edge length; default the equilateral edge for the current area and vertex count.
+        iterations: Botsch-Kobbelt iterations.
+
+    Raises:
+        MeshError: If the new mesh is not a closed, consistently outward-oriented surface.
+    """
+    import gpytoolbox
+
+    x = np.asarray(x, dtype=np.float64)
+    cells = np.asarray(cells, dtype=np.int64)
+    if cells.ndim != 2 or cells.shape[1] != 6:
+        raise MeshError(f"remeshing needs a P2 mesh (m, 6) cells, got shape {cells.shape}")
+    verts, tris = np.unique(cells[:, :3], return_inverse=True)
+    tris = tris.reshape(-1, 3)
+    xv = x[verts]
+    area0, volume0 = area_volume(x, cells)
+    if h is None:
+        h = float(np.sqrt(2.0 * area0 / (np.sqrt(3.0) * len(verts))))
+    if not (np.isfinite(h) and h > 0):
+        raise MeshError(f"remesh target edge length must be positive, got {h!r}")
+    # the flat triangulation through all P2 nodes follows the curved cells far more closely
+    # than the corner triangles, which fold over where a cell bends strongly
+    used, sub = np.unique(split_p2(cells), return_inverse=True)
+    v1, f1 = gpytoolbox.remesh_botsch(x[used], sub.reshape(-1, 3).astype(np.int32),
+                                      i=iterations, h=h, project=True)
+    v1 = np.asarray(v1, dtype=np.float64)
+    f1 = np.asarray(f1, dtype=np.int64)
+    v_new = _lift(v1, x, cells)
+    # unique edges of the new triangles, in the basix order of each cell's edge nodes
+    local = np.stack([f1[:, _EDGE_ENDS[k]] for k in range(3)], axis=1)  # (m, 3, 2)
+    keys = np.sort(local.reshape(-1, 2), axis=1)
+    edges, inverse = np.unique(keys, axis=0, return_inverse=True)
+    mid = 0.5 * (v1[edges[:, 0]] + v1[edges[:, 1]])
+    e_new = _lift(mid, x, cells)
+    x_new = np.concatenate([v_new, e_new])
+    cells_new = np.concatenate([f1, len(v_new) + inverse.reshape(-1, 3)], axis=1)
+    check_closed_oriented(v_new, f1)
+    area1, volume1 = area_volume(x_new, cells_new)
+    if not volume1 > 0:
+        raise MeshError(f"the remeshed surface encloses a non-positive volume ({volume1:.3g})")
+    return RemeshResult(
+        x=x_new, cells=cells_new, h=h, vertices_before=len(verts), vertices_after=len(v_new),
+        quality_before=float(_quality(xv, tris).min()),
+        quality_after=float(_quality(v_new, f1).min()),
+        area_before=area0, area_after=area1, volume_before=volume0, volume_after=volume1)
+
+
+def remesh_checkpoint(folder, comm, *, h: float | None = None,
+                      iterations: int = 10) -> RemeshResult:
+    """Replace ``folder/checkpoint.npz`` by the same state on a remeshed shape (rank 0 works).
+
+    The previous checkpoint is kept as ``checkpoint.pre_remesh.npz``, the checkpoint's
+    ``remeshes`` count goes up by one, and ``meta.json`` gets a ``remeshes`` record (step, t,
+    vertices, quality, area and volume before and after). Every rank returns the result, with the
+    arrays on rank 0 only.
+
+    Raises:
+        MeshError: If the remeshed surface is not closed and outward oriented (nothing is
+            replaced then).
+    """
+    import json
+    import os
+    import shutil
+    from pathlib import Path
+
+    from membrane_fem.checkpoint import NAME
+
+    folder = Path(folder)
+    result, err = None, None
+    if comm.rank == 0:
+        try:
+            with np.load(folder / NAME) as z:
+                data = {k: z[k] for k in z.files}
+            result = remesh(data["x"], data["cells"], h=h, iterations=iterations)
+            shutil.copyfile(folder / NAME, folder / "checkpoint.pre_remesh.npz")
+            data["x"], data["cells"] = result.x, result.cells
+            data["remeshes"] = np.asarray(int(data.get("remeshes", 0)) + 1)
+            tmp = folder / (NAME + ".tmp")
+            with open(tmp, "wb") as f:
+                np.savez(f, **data)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, folder / NAME)
+            meta_path = folder / "meta.json"
+            meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+            record = {k: v for k, v in dataclasses.asdict(result).items()
+                      if k not in ("x", "cells")}
+            record.update(step=int(data["step"]), t=float(data["t"]))
+            meta.setdefault("remeshes", []).append(record)
+            tmp = folder / "meta.json.tmp"
+            tmp.write_text(json.dumps(meta, indent=2) + "\n")
+            os.replace(tmp, meta_path)
+        except MeshError as e:
+            err = str(e)
+    err = comm.bcast(err, root=0)
+    if err:
+        raise MeshError(f"remeshing failed: {err}")
+    summary = comm.bcast(None if result is None else dataclasses.replace(
+        result, x=np.empty((0, 3)), cells=np.empty((0, 6), dtype=np.int64)), root=0)
+    return result if comm.rank == 0 else summary
