@@ -90,9 +90,10 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-#: Keys a resume may change: extending the run, remeshing from now on; nothing that alters its
-#: past.
-RESUMABLE = ("time.t_end", "time.max_steps", "mesh.remesh_quality", "mesh.remesh_edge")
+#: Keys a resume may change: extending the run and how its mesh is kept from now on (stops,
+#: remeshing, redistribution); nothing that alters its past. meta.json records each resume.
+RESUMABLE = ("time.t_end", "time.max_steps", "time.stop_at_neck", "mesh.remesh_quality",
+             "mesh.remesh_edge", "mesh.redistribute", "mesh.redistribute_strength")
 
 
 def _resume(args, comm):

@@ -219,6 +219,8 @@ class Simulation:
         self.steps_rejected = 0  # by the error control (time.tolerance)
         self.steps_unresolved = 0  # accepted with an estimate below round-off (ENERGY_ROUNDOFF)
         self.stopped_at_contact = False  # time.stop_at_contact ended the run
+        self.stopped_at_neck = False  # time.stop_at_neck ended the run
+        self.neck: dict[str, float] | None = None  # of the last frame, with time.stop_at_neck
         self.step_error = 0.0
         self._quality_warned = False
         self.area0 = None
@@ -552,7 +554,8 @@ class Simulation:
         n = -1
         surface = None
         want_npz = writer is not None and self.scene["output.snapshots"]
-        if self.scene["analysis.intersections"] or want_npz:
+        stop_at_neck = self.scene["time.stop_at_neck"]
+        if self.scene["analysis.intersections"] or want_npz or stop_at_neck:
             x, cells = surface = gather_surface(self.mesh)
             if self.comm.rank == 0 and want_npz:
                 folder = writer.folder / "frames"
@@ -568,6 +571,16 @@ class Simulation:
                             "pairs) despite contact; try a larger contact.gap or depth", step,
                             t, n)
                 self._warned = True
+        if stop_at_neck:  # the t_f detector of docs/analysis.md on this frame
+            neck = None
+            if self.comm.rank == 0:
+                from membrane_fem import analysis
+
+                neck = analysis.neck_radius(x) or {}
+                corners = x[cells[:, :3]]
+                neck["h"] = float(np.linalg.norm(corners - np.roll(corners, 1, axis=1),
+                                                 axis=2).mean())
+            self.neck = self.comm.bcast(neck, root=0)
         if writer:
             writer.frame(step, t, n, segment)
         return surface  # (x, cells) on rank 0 if gathered, for the checkpoint
@@ -632,6 +645,11 @@ class Simulation:
                     shapes.write(t)
                     last_frame = step
                     surface = self.frame(writer, step, t, segment)
+                    if (self.neck and "r_neck" in self.neck and not final
+                            and self.neck["r_neck"] <= self.neck["h"]):
+                        log.info("step %d (t = %.6g): neck radius %.4g <= mesh resolution %.4g:"
+                                 " t_f reached", step, t, self.neck["r_neck"], self.neck["h"])
+                        final = self.stopped_at_neck = True
                 stop = self.comm.allreduce(STOP_REQUESTED["signal"] is not None, op=MPI.LOR)
                 remesh = (writer is not None and 0.0 < row["min_quality"]
                           < self.scene["mesh.remesh_quality"] and step != resumed_step
@@ -726,6 +744,7 @@ class Simulation:
                           steps_rejected=self.steps_rejected,
                           steps_unresolved=self.steps_unresolved,
                           stopped_at_contact=self.stopped_at_contact,
+                          stopped_at_neck=self.stopped_at_neck, remeshes=self.remeshes,
                           timings=dict(self.solver.timings),
                           linear_solver=dict(self.solver.stats))
             writer.close()

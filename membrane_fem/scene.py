@@ -98,6 +98,10 @@ KEYS: dict[str, Key] = {
     "time.stop_at_contact": Key(bool, False,
                                 doc="end the run (status finished) at the first step with a face "
                                     "flagged for contact, t_b (for sweeps of the buckling time)"),
+    "time.stop_at_neck": Key(bool, False,
+                             doc="end the run (status finished) at the first written frame whose "
+                                 "neck radius is at most the mesh resolution, t_f "
+                                 "(docs/analysis.md)"),
     "time.dt_max": Key(float, 0.0, _finite_nonneg, "a finite number >= 0 (0: automatic)",
                        doc="longest step; 0: time.dt, or 100 time.dt with time.tolerance"),
     "output.every": Key(int, 10, lambda n: n >= 1, "an integer >= 1",

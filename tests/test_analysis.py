@@ -142,3 +142,35 @@ def test_neck_series_and_folding_time(tmp_path):
     assert analysis.folding_time(fake) == pytest.approx(0.2)  # r = 0.1 is the first <= 0.15
     assert analysis.folding_time(fake, resolution=0.5) == pytest.approx(0.3)
     assert analysis.folding_time(fake, resolution=0.1) is None
+
+
+def test_stop_at_neck_ends_the_run_at_the_first_frame_at_the_resolution(tmp_path, monkeypatch):
+    """time.stop_at_neck applies folding_time's criterion to every written frame: the run ends,
+    finished, at the first frame whose neck radius is at most the mean edge length."""
+    import json
+
+    from mpi4py import MPI
+
+    from membrane_fem import scene as sc
+    from membrane_fem.output import prepare_folder
+    from membrane_fem.run import Simulation
+
+    calls = []
+
+    def fake_neck(x):  # a neck that narrows by 0.05 per frame, from 0.3
+        calls.append(len(x))
+        return {"r_neck": 0.3 - 0.05 * (len(calls) - 1), "z_neck": 0.0, "r_mouth": 1.0}
+
+    monkeypatch.setattr(analysis, "neck_radius", fake_neck)
+    s = sc.load("relax", {"mesh.vertices": 200, "time.dt": 1e-3, "time.t_end": 0.1,
+                          "output.every": 2, "time.stop_at_neck": True})
+    out = prepare_folder(MPI.COMM_WORLD, tmp_path / "run", False)
+    sim = Simulation(s)
+    rows = sim.run(out, progress=False)
+    ncalls = len(calls)
+    h = analysis.neck_series(out)["h"][-1]  # 200 vertices: h ~ 0.27, so 0.3, 0.25 is the stop
+    expected = int(np.ceil((0.3 - h) / 0.05 - 1e-12))  # frames before the first r <= h
+    assert sim.stopped_at_neck and ncalls == expected + 1
+    assert len(rows) == 2 * expected + 1
+    status = json.loads((out / "status.json").read_text())
+    assert status["status"] == "finished" and status["stopped_at_neck"]
