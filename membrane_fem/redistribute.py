@@ -35,11 +35,9 @@ import basix
 from dolfinx import la
 
 from membrane_fem.geometry import geometry_dofmap, geometry_order, owned_cells
-
-#: Reference coordinates of the six P2 nodes (basix order: corners, then edges 12, 02, 01).
-_P2_NODES = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [0.0, 0.5], [0.5, 0.0]])
-#: End corners of the edge node in local columns 3, 4, 5.
-_EDGE_ENDS = np.array([[1, 2], [0, 2], [0, 1]])
+from membrane_fem.remesh import EDGE_ENDS as _EDGE_ENDS
+from membrane_fem.remesh import P2_NODES as _P2_NODES
+from membrane_fem.remesh import p2_basis as _p2_basis
 
 
 @dataclasses.dataclass(frozen=True)
@@ -183,10 +181,3 @@ class TangentialRedistribution:
         return RedistributionResult(
             max_move=comm.allreduce(float(move.max(initial=0.0)), op=MPI.MAX),
             mean_move=total / max(count, 1))
-
-
-def _p2_basis(r: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """The six P2 basis functions (basix order) at reference points; shape r.shape + (6,)."""
-    l0, l1, l2 = 1.0 - r - s, r, s
-    return np.stack([l0 * (2 * l0 - 1), l1 * (2 * l1 - 1), l2 * (2 * l2 - 1),
-                     4 * l1 * l2, 4 * l0 * l2, 4 * l0 * l1], axis=-1)

@@ -28,8 +28,10 @@ import numpy as np
 
 from meshes.check import MeshError, check_closed_oriented
 
+#: Reference coordinates of the six P2 nodes (basix order: corners, then edges 12, 02, 01).
+P2_NODES = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [0.0, 0.5], [0.5, 0.0]])
 #: Local corner pairs of the edge nodes in basix P2 order (columns 3, 4, 5: edges 12, 02, 01).
-_EDGE_ENDS = np.array([[1, 2], [0, 2], [0, 1]])
+EDGE_ENDS = np.array([[1, 2], [0, 2], [0, 1]])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,9 +97,8 @@ def _quality(x: np.ndarray, tris: np.ndarray) -> np.ndarray:
 
 
 #: The four flat sub-triangles of a P2 cell through its six nodes (local indices, same
-#: orientation as the cell), and the reference coordinates of the six nodes.
+#: orientation as the cell).
 _SUB = np.array([[0, 5, 4], [5, 1, 3], [4, 3, 2], [5, 3, 4]])
-_REF = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [0.0, 0.5], [0.5, 0.0]])
 
 
 def split_p2(cells: np.ndarray) -> np.ndarray:
@@ -126,7 +127,7 @@ def _lift(points: np.ndarray, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
     over = u + w > 1.0
     u[over], w[over] = u[over] / (u[over] + w[over]), w[over] / (u[over] + w[over])
     cell, k = face // 4, face % 4
-    ref = _REF[_SUB[k]]  # (p, 3, 2): the sub-triangle's corners in the cell's reference
+    ref = P2_NODES[_SUB[k]]  # (p, 3, 2): the sub-triangle's corners in the cell's reference
     rs = (1 - u - w)[:, None] * ref[:, 0] + u[:, None] * ref[:, 1] + w[:, None] * ref[:, 2]
     return np.einsum("pd,pdk->pk", p2_basis(rs[:, 0], rs[:, 1]), x[cells[cell]])
 
@@ -167,7 +168,7 @@ def remesh(x: np.ndarray, cells: np.ndarray, *, h: float | None = None,
     f1 = np.asarray(f1, dtype=np.int64)
     v_new = _lift(v1, x, cells)
     # unique edges of the new triangles, in the basix order of each cell's edge nodes
-    local = np.stack([f1[:, _EDGE_ENDS[k]] for k in range(3)], axis=1)  # (m, 3, 2)
+    local = np.stack([f1[:, EDGE_ENDS[k]] for k in range(3)], axis=1)  # (m, 3, 2)
     keys = np.sort(local.reshape(-1, 2), axis=1)
     edges, inverse = np.unique(keys, axis=0, return_inverse=True)
     mid = 0.5 * (v1[edges[:, 0]] + v1[edges[:, 1]])

@@ -10,12 +10,12 @@ import sys
 
 import numpy as np
 import pytest
-
-from meshes.check import check_closed_oriented
-from meshes.sphere import sphere_arrays
-from membrane_fem.remesh import area_volume, remesh, remesh_checkpoint, split_p2
 from test_cli import _cli, _rows
 from test_mpi import _mpiexec
+
+from membrane_fem.remesh import area_volume, remesh, remesh_checkpoint, split_p2
+from meshes.check import check_closed_oriented
+from meshes.sphere import sphere_arrays
 
 AXES = np.array([1.0, 0.8, 0.6])  # an ellipsoid: curvature varies over the surface
 
