@@ -120,7 +120,53 @@ def moment_spread(x: np.ndarray) -> float:
     return float(abs(o[0] - o[1]) / o.mean())
 
 
-def neck_radius(x: np.ndarray, *, bin_width: float | None = None) -> dict[str, float] | None:
+def rim(x: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """The rim of an invagination: where the corner triangles turn from facing away from the
+    centroid c (n . (x_f - c) > 0, the outer sheet) to facing it (the inner sheet, whose outward
+    normal points into the invagination).
+
+    The edges between faces of opposite sign form loops; the loop with the most edges is the rim.
+    Returns its centre, the unit normal of its best-fit plane (oriented away from c: toward the
+    open end) and its mean radius about that axis; None if no face faces c, or the loop is not
+    near-planar (smallest/largest singular value of its points above 0.35: a wrinkle, not a rim).
+    """
+    tri = np.asarray(cells)[:, :3]
+    a, b, c3 = x[tri[:, 0]], x[tri[:, 1]], x[tri[:, 2]]
+    n = np.cross(b - a, c3 - a)
+    c = x[np.unique(tri)].mean(axis=0)
+    side = np.einsum("ij,ij->i", n, (a + b + c3) / 3.0 - c) > 0
+    if side.all() or not side.any():
+        return None
+    edges = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
+    face = np.tile(np.arange(len(tri)), 3)
+    order = np.lexsort((edges[:, 1], edges[:, 0]))
+    e, f = edges[order], face[order]
+    pair = np.all(e[1:] == e[:-1], axis=1)  # the two faces of each edge are adjacent rows
+    k = np.flatnonzero(pair)
+    cut = e[k][side[f[k]] != side[f[k + 1]]]
+    if len(cut) < 3:
+        return None
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    nv = len(x)
+    g = coo_matrix((np.ones(len(cut)), (cut[:, 0], cut[:, 1])), shape=(nv, nv))
+    _, label = connected_components(g, directed=False)
+    comp = label[cut[:, 0]]
+    loop = cut[comp == np.bincount(comp).argmax()]
+    pts = 0.5 * (x[loop[:, 0]] + x[loop[:, 1]])
+    centre = pts.mean(axis=0)
+    _, sv, vt = np.linalg.svd(pts - centre, full_matrices=False)
+    if len(pts) < 6 or sv[2] > 0.35 * sv[0]:
+        return None
+    axis = vt[2] if np.dot(vt[2], centre - c) >= 0 else -vt[2]
+    q = pts - centre
+    radius = float(np.mean(np.linalg.norm(q - np.outer(q @ axis, axis), axis=1)))
+    return centre, axis, radius
+
+
+def neck_radius(x: np.ndarray, cells: np.ndarray | None = None, *,
+                bin_width: float | None = None) -> dict[str, float] | None:
     """Radius of the neck of an invaginated (cup or stomatocyte) shape from its nodes.
 
     About the symmetry axis (:func:`symmetry_axis`), the nodes are binned by height z (bins of
@@ -130,20 +176,28 @@ def neck_radius(x: np.ndarray, *, bin_width: float | None = None) -> dict[str, f
     r(z) falls through the mouth and the neck and rises again in the inner compartment: the neck
     radius is the first local minimum of r(z), or the mouth's r if r only falls (an open cup).
 
+    With the mesh's ``cells`` the axis is that of the :func:`rim` instead (a nearly spherical
+    double-walled shape has no principal axis of its own), and r(z) is walked downhill from the
+    rim's plane to its first local minimum, so a neck narrower than a bin is still found (an end
+    is not judged closed by its radius).
+
     Returns:
-        None unless exactly one end is open (a sphere has none, a discocyte two), else
-        ``{"r_neck", "z_neck", "r_mouth"}`` in the units of ``x`` (z measured from the centroid
-        along the axis, toward the open end).
+        None unless exactly one end is open (a sphere has none, a discocyte two) or, with
+        ``cells``, a rim is found; else ``{"r_neck", "z_neck", "r_mouth"}`` in the units of ``x``
+        (z measured from the centroid along the axis, toward the open end; with ``cells``,
+        r_mouth is the rim's mean radius).
     """
     from scipy.spatial import cKDTree
 
     x = np.asarray(x, dtype=float)
-    c, a = symmetry_axis(x)
-    z = (x - c) @ a
-    rho = np.linalg.norm((x - c) - z[:, None] * a, axis=1)
     if bin_width is None:
         d, _ = cKDTree(x).query(x, k=2)
         bin_width = 2.0 * float(np.mean(d[:, 1]))
+    if cells is not None:
+        return _neck_at_rim(x, cells, bin_width)
+    c, a = symmetry_axis(x)
+    z = (x - c) @ a
+    rho = np.linalg.norm((x - c) - z[:, None] * a, axis=1)
     edges = np.arange(z.min(), z.max() + bin_width, bin_width)
     idx = np.clip(np.digitize(z, edges) - 1, 0, len(edges) - 2)
     nb = len(edges) - 1
@@ -173,6 +227,59 @@ def neck_radius(x: np.ndarray, *, bin_width: float | None = None) -> dict[str, f
     return best
 
 
+def _axis_crossings(x: np.ndarray, cells: np.ndarray, origin: np.ndarray, a: np.ndarray,
+                    s_lo: float, s_hi: float) -> int:
+    """How many corner triangles the line origin + s a crosses with s in [s_lo, s_hi]."""
+    tri = np.asarray(cells)[:, :3]
+    v0, v1, v2 = x[tri[:, 0]], x[tri[:, 1]], x[tri[:, 2]]
+    e1, e2 = v1 - v0, v2 - v0
+    p = np.cross(a, e2)
+    det = np.einsum("ij,ij->i", e1, p)
+    ok = np.abs(det) > 1e-14
+    det = np.where(ok, det, 1.0)
+    t = origin - v0
+    u = np.einsum("ij,ij->i", t, p) / det
+    q = np.cross(t, e1)
+    v = (q @ a) / det
+    s = np.einsum("ij,ij->i", e2, q) / det
+    hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (s >= s_lo) & (s <= s_hi)
+    return int(hit.sum())
+
+
+def _neck_at_rim(x: np.ndarray, cells: np.ndarray, bin_width: float,
+                 max_bins: int = 6) -> dict[str, float] | None:
+    found = rim(x, cells)
+    if found is None:
+        return None
+    centre, a, r_rim = found
+    z = (x - centre) @ a
+    rho = np.linalg.norm((x - centre) - z[:, None] * a, axis=1)
+    k = np.floor(z / bin_width).astype(int)
+    lo = -max_bins - 1
+    sel = (k >= lo) & (k <= max_bins)
+    r = np.full(2 * max_bins + 2, np.inf)
+    np.minimum.at(r, k[sel] - lo, rho[sel])
+    i0 = i = -lo  # the bin of the rim's plane (z in [0, bin_width))
+    while True:  # downhill to the first local minimum of r(z)
+        nb = [j for j in (i - 1, i + 1) if 0 <= j < len(r) and r[j] < r[i]]
+        if not nb:
+            break
+        i = min(nb, key=lambda j: r[j])
+        if i in (0, len(r) - 1):
+            break
+    # a neck is a hole: the axis must not cross the surface between the rim and the minimum
+    # (the bottom of an open cup or a dimple, where r(z) also falls to ~0, does)
+    z_lo, z_hi = min(0.0, (i + lo) * bin_width), max(bin_width, (i + lo + 1) * bin_width)
+    if (i in (0, len(r) - 1) or not np.isfinite(r[i])
+            or _axis_crossings(x, cells, centre, a, z_lo - bin_width, z_hi + bin_width)):
+        i = i0  # no neck below the rim: an open cup, whose rim is its narrowest opening
+    if not np.isfinite(r[i]):
+        return None
+    c = x[np.unique(np.asarray(cells)[:, :3])].mean(axis=0)
+    z_neck = float((centre - c) @ a + (i + lo + 0.5) * bin_width)
+    return {"r_neck": float(r[i]), "z_neck": z_neck, "r_mouth": r_rim}
+
+
 def neck_series(folder: str | Path) -> dict[str, np.ndarray]:
     """Neck radius of every frame of a run (``frames/NNNN.npz``): arrays ``t``, ``r_neck``
     (NaN where :func:`neck_radius` finds no single open end) and ``h``, the mean edge length of
@@ -182,7 +289,7 @@ def neck_series(folder: str | Path) -> dict[str, np.ndarray]:
     for f in files:
         with np.load(f) as d:
             x, cells, tt = d["x"], d["cells"], float(d["t"])
-        neck = neck_radius(x)
+        neck = neck_radius(x, cells if cells.shape[0] > 1 else None)
         corners = x[cells[:, :3]]
         edges = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)
         t.append(tt)

@@ -576,7 +576,7 @@ class Simulation:
             if self.comm.rank == 0:
                 from membrane_fem import analysis
 
-                neck = analysis.neck_radius(x) or {}
+                neck = analysis.neck_radius(x, cells) or {}
                 corners = x[cells[:, :3]]
                 neck["h"] = float(np.linalg.norm(corners - np.roll(corners, 1, axis=1),
                                                  axis=2).mean())

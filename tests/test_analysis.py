@@ -157,7 +157,7 @@ def test_stop_at_neck_ends_the_run_at_the_first_frame_at_the_resolution(tmp_path
 
     calls = []
 
-    def fake_neck(x):  # a neck that narrows by 0.05 per frame, from 0.3
+    def fake_neck(x, cells=None):  # a neck that narrows by 0.05 per frame, from 0.3
         calls.append(len(x))
         return {"r_neck": 0.3 - 0.05 * (len(calls) - 1), "z_neck": 0.0, "r_mouth": 1.0}
 
@@ -174,3 +174,69 @@ def test_stop_at_neck_ends_the_run_at_the_first_frame_at_the_resolution(tmp_path
     assert len(rows) == 2 * expected + 1
     status = json.loads((out / "status.json").read_text())
     assert status["status"] == "finished" and status["stopped_at_neck"]
+
+
+def _revolve_mesh(profile: np.ndarray, n_phi: int = 48) -> tuple[np.ndarray, np.ndarray]:
+    """A closed triangulated surface of revolution of a (rho, z) profile that starts and ends
+    on the axis (two poles), tilted and shifted; outward orientation is not assumed."""
+    rings = profile[1:-1]
+    phi = np.linspace(0.0, 2 * np.pi, n_phi, endpoint=False)
+    pts = np.stack([rings[:, :1] * np.cos(phi), rings[:, :1] * np.sin(phi),
+                    rings[:, 1:] + 0.0 * phi], axis=-1).reshape(-1, 3)
+    x = np.vstack([[0.0, 0.0, profile[0, 1]], pts, [0.0, 0.0, profile[-1, 1]]])
+    m, top = len(rings), len(x) - 1
+
+    def v(i, j):
+        return 1 + i * n_phi + j % n_phi
+
+    tris = [[0, v(0, j + 1), v(0, j)] for j in range(n_phi)]
+    for i in range(m - 1):
+        for j in range(n_phi):
+            tris += [[v(i, j), v(i, j + 1), v(i + 1, j)], [v(i, j + 1), v(i + 1, j + 1),
+                                                           v(i + 1, j)]]
+    tris += [[v(m - 1, j), v(m - 1, j + 1), top] for j in range(n_phi)]
+    q, _ = np.linalg.qr(np.random.default_rng(2).normal(size=(3, 3)))
+    return x @ q.T + [0.3, -0.2, 0.1], np.array(tris)
+
+
+def _stomatocyte_profile(rn, rt=0.12, zc=0.5, zi=0.1, m=40):
+    """Pole to pole: outer sphere up to the mouth, around the toroidal neck (least radius rn at
+    height zc), down the inner sphere to its pole."""
+    R1 = np.hypot(rn + rt, zc + rt)
+    t1 = np.linspace(np.pi, np.arctan2(rn + rt, zc + rt), m)
+    outer = np.column_stack([R1 * np.sin(t1), R1 * np.cos(t1)])
+    f = np.linspace(np.pi / 2, -np.pi / 2, 12)[1:-1]
+    neck = np.column_stack([rn + rt - rt * np.cos(f), zc + rt * np.sin(f)])
+    R2 = np.hypot(rn + rt, zc - rt - zi)
+    t2 = np.linspace(np.arctan2(rn + rt, zc - rt - zi), np.pi, m)
+    inner = np.column_stack([R2 * np.sin(t2), zi + R2 * np.cos(t2)])
+    return np.vstack([outer, neck, inner])
+
+
+@pytest.mark.parametrize("rn", [0.03, 0.08, 0.2])
+def test_neck_at_the_rim_of_a_meshed_stomatocyte(rn):
+    """With the cells, the neck is found about the rim's axis even when it is narrower than the
+    bins (~0.1 here, where the axis-crossing test of the point method would call it closed)."""
+    x, tris = _revolve_mesh(_stomatocyte_profile(rn))
+    out = analysis.neck_radius(x, tris)
+    assert out is not None
+    # nodes sit on rings of 48: their least distance to the axis is rn up to the profile's
+    # sampling of the tube (12 points on a half circle of radius 0.12)
+    assert out["r_neck"] == pytest.approx(rn, abs=0.01)
+    assert rn < out["r_mouth"] < rn + 0.12
+    assert analysis.neck_radius(x, tris[:, ::-1])["r_neck"] == pytest.approx(out["r_neck"])
+
+
+def test_no_neck_on_a_meshed_sphere_and_the_rim_of_an_open_cup():
+    t = np.linspace(0, np.pi, 40)
+    x, tris = _revolve_mesh(np.column_stack([np.sin(t), np.cos(t)]))
+    assert analysis.neck_radius(x, tris) is None  # no face turns toward the centroid
+    # an open cup: outer cap from the bottom pole to the rim, inner cap back to its pole; the
+    # axis crosses the inner bottom, so there is no neck below the rim: the rim is reported
+    tt = np.linspace(np.pi, np.arcsin(0.6), 40)
+    t2 = np.linspace(np.arcsin(0.6 / 0.8), np.pi, 40)
+    cup = np.vstack([np.column_stack([np.sin(tt), np.cos(tt)]),
+                     np.column_stack([0.8 * np.sin(t2), 0.8 * np.cos(t2) + 0.3])])
+    x, tris = _revolve_mesh(cup)
+    out = analysis.neck_radius(x, tris)
+    assert out is not None and 0.45 < out["r_neck"] <= out["r_mouth"] + 0.05
