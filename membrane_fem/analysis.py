@@ -316,8 +316,21 @@ def cup_time(necks: dict[str, np.ndarray], t_b: float | None, *,
     return float(necks["t"][hit[0]]) if len(hit) else None
 
 
-def folding_time(necks: dict[str, np.ndarray], *, resolution: float = 1.0) -> float | None:
-    """t_f: the first frame time at which the neck radius is at most ``resolution`` times the
-    mesh resolution h (None: not reached in the run)."""
-    hit = np.flatnonzero(necks["r_neck"] <= resolution * necks["h"])
-    return float(necks["t"][hit[0]]) if len(hit) else None
+def folding_time(necks: dict[str, np.ndarray], *, resolution: float = 1.0,
+                 after: float | None = None, narrowing: int = 3) -> float | None:
+    """t_f: the first frame time after ``after`` at which the neck radius is at most
+    ``resolution`` times the mesh resolution h, and has not widened over the last ``narrowing``
+    frames (all with a neck). None: not reached in the run.
+
+    ``after`` is the end of smoothing (``scripts/sweep.py collect`` passes t_cup, else t_s, else
+    t_b): the folding regime comes after it, and a wrinkled collapse can show a short-lived
+    narrow "neck" between two dents. The narrowing condition rejects such one-frame necks too.
+    """
+    t, r, h = necks["t"], necks["r_neck"], necks["h"]
+    for k in np.flatnonzero(r <= resolution * h):
+        if after is not None and t[k] <= after:
+            continue
+        last = r[max(0, k - narrowing + 1): k + 1]
+        if len(last) == narrowing and np.all(np.isfinite(last)) and np.all(np.diff(last) <= 0):
+            return float(t[k])
+    return None

@@ -220,7 +220,8 @@ class Simulation:
         self.steps_unresolved = 0  # accepted with an estimate below round-off (ENERGY_ROUNDOFF)
         self.stopped_at_contact = False  # time.stop_at_contact ended the run
         self.stopped_at_neck = False  # time.stop_at_neck ended the run
-        self.neck: dict[str, float] | None = None  # of the last frame, with time.stop_at_neck
+        self.necks: dict[str, list[float]] = {"t": [], "r_neck": [], "h": []}  # per frame
+        self.t_contact: float | None = None  # first step with a flagged face
         self.step_error = 0.0
         self._quality_warned = False
         self.area0 = None
@@ -580,7 +581,10 @@ class Simulation:
                 corners = x[cells[:, :3]]
                 neck["h"] = float(np.linalg.norm(corners - np.roll(corners, 1, axis=1),
                                                  axis=2).mean())
-            self.neck = self.comm.bcast(neck, root=0)
+            neck = self.comm.bcast(neck, root=0)
+            for key, value in (("t", t), ("r_neck", neck.get("r_neck", np.nan)),
+                               ("h", neck["h"])):
+                self.necks[key].append(value)
         if writer:
             writer.frame(step, t, n, segment)
         return surface  # (x, cells) on rank 0 if gathered, for the checkpoint
@@ -620,6 +624,8 @@ class Simulation:
                 bad = [k for k, v in row.items() if not math.isfinite(v)]
                 if bad:
                     raise RunFailure(step, t, f"non-finite {', '.join(bad)}")
+                if self.t_contact is None and row.get("contact_flagged", 0.0) > 0:
+                    self.t_contact = t
                 if (self.scene["time.stop_at_contact"] and not final
                         and row.get("contact_flagged", 0.0) > 0):
                     final = self.stopped_at_contact = True  # t_b reached: this row is the last
@@ -645,11 +651,17 @@ class Simulation:
                     shapes.write(t)
                     last_frame = step
                     surface = self.frame(writer, step, t, segment)
-                    if (self.neck and "r_neck" in self.neck and not final
-                            and self.neck["r_neck"] <= self.neck["h"]):
-                        log.info("step %d (t = %.6g): neck radius %.4g <= mesh resolution %.4g:"
-                                 " t_f reached", step, t, self.neck["r_neck"], self.neck["h"])
-                        final = self.stopped_at_neck = True
+                    # folding comes after the collapse: the stop waits for first contact
+                    if (self.scene["time.stop_at_neck"] and not final
+                            and (self.contact is None or self.t_contact is not None)):
+                        from membrane_fem import analysis
+
+                        necks = {k: np.array(v) for k, v in self.necks.items()}
+                        if analysis.folding_time(necks, after=self.t_contact) is not None:
+                            log.info("step %d (t = %.6g): neck radius %.4g <= mesh resolution "
+                                     "%.4g: t_f reached", step, t, necks["r_neck"][-1],
+                                     necks["h"][-1])
+                            final = self.stopped_at_neck = True
                 stop = self.comm.allreduce(STOP_REQUESTED["signal"] is not None, op=MPI.LOR)
                 remesh = (writer is not None and 0.0 < row["min_quality"]
                           < self.scene["mesh.remesh_quality"] and step != resumed_step

@@ -123,14 +123,20 @@ def collect(args) -> int:
                                 else sigma_max * row["t_b"])
         if (folder / "frames").is_dir():  # folding: until the neck reaches the mesh resolution
             necks = analysis.neck_series(folder)
-            row["t_f_end"] = analysis.folding_time(necks)
-            ok = np.isfinite(necks["r_neck"])
-            row["r_neck_last"] = float(necks["r_neck"][ok][-1]) if ok.any() else None
-            row["folding_duration"] = (None if row["t_f_end"] is None or row["t_s_end"] is None
-                                       else row["t_f_end"] - row["t_s_end"])
             # the shape detector of the end of smoothing (the axisymmetric cup)
             row["t_cup"] = analysis.cup_time(necks, row["t_b"])
             row["cup_duration"] = None if row["t_cup"] is None else row["t_cup"] - row["t_b"]
+            # folding comes after smoothing: t_cup, else the energy detector's t_s, else t_b
+            after = next((row[k] for k in ("t_cup", "t_s_end", "t_b") if row.get(k)), None)
+            row["t_f_end"] = analysis.folding_time(necks, after=after)
+            row["t_f_after"] = after
+            ok = np.isfinite(necks["r_neck"])
+            row["r_neck_last"] = float(necks["r_neck"][ok][-1]) if ok.any() else None
+            row["h_last"] = float(necks["h"][-1]) if len(necks["h"]) else None
+            row["folding_duration"] = (None if row["t_f_end"] is None or row["t_s_end"] is None
+                                       else row["t_f_end"] - row["t_s_end"])
+            row["folding_duration_cup"] = (None if row["t_f_end"] is None or not row["t_cup"]
+                                           else row["t_f_end"] - row["t_cup"])
             row["moment_spread_last"] = float(necks["spread"][-1]) if len(necks["t"]) else None
         spec = sorted(int(k[2:]) for k in ts if k.startswith("S_"))
         if spec:

@@ -142,6 +142,13 @@ def test_neck_series_and_folding_time(tmp_path):
     assert analysis.folding_time(fake) == pytest.approx(0.2)  # r = 0.1 is the first <= 0.15
     assert analysis.folding_time(fake, resolution=0.5) == pytest.approx(0.3)
     assert analysis.folding_time(fake, resolution=0.1) is None
+    assert analysis.folding_time(fake, after=0.25) == pytest.approx(0.3)
+    # a one-frame narrow "neck" between dents (a wrinkled collapse) is not the end of folding
+    blip = {"t": np.arange(6) * 0.1, "r_neck": np.array([0.6, 0.05, 0.5, 0.3, 0.2, 0.1]),
+            "h": np.full(6, 0.15)}
+    assert analysis.folding_time(blip) == pytest.approx(0.5)
+    blip["r_neck"][3] = np.nan  # the narrowing frames must all have a neck
+    assert analysis.folding_time(blip) is None
 
 
 def test_stop_at_neck_ends_the_run_at_the_first_frame_at_the_resolution(tmp_path, monkeypatch):
@@ -168,8 +175,10 @@ def test_stop_at_neck_ends_the_run_at_the_first_frame_at_the_resolution(tmp_path
     sim = Simulation(s)
     rows = sim.run(out, progress=False)
     ncalls = len(calls)
-    h = analysis.neck_series(out)["h"][-1]  # 200 vertices: h ~ 0.27, so 0.3, 0.25 is the stop
-    expected = int(np.ceil((0.3 - h) / 0.05 - 1e-12))  # frames before the first r <= h
+    h = analysis.neck_series(out)["h"][-1]  # 200 vertices: h ~ 0.27
+    # the first frame with r <= h, and at least the third frame (the neck must have narrowed
+    # over three frames)
+    expected = max(2, int(np.ceil((0.3 - h) / 0.05 - 1e-12)))
     assert sim.stopped_at_neck and ncalls == expected + 1
     assert len(rows) == 2 * expected + 1
     status = json.loads((out / "status.json").read_text())
