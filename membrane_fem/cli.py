@@ -90,10 +90,13 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-#: Keys a resume may change: extending the run and how its mesh is kept from now on (stops,
-#: remeshing, redistribution); nothing that alters its past. meta.json records each resume.
-RESUMABLE = ("time.t_end", "time.max_steps", "time.stop_at_neck", "mesh.remesh_quality",
-             "mesh.remesh_edge", "mesh.redistribute", "mesh.redistribute_strength")
+#: Keys a resume may change: extending the run, how its mesh is kept and how its steps are
+#: chosen from now on (stops, remeshing, redistribution, the error control's tolerance; 0: the
+#: nominal step under the move limit); nothing that alters its past. meta.json records each
+#: resume.
+RESUMABLE = ("time.t_end", "time.max_steps", "time.stop_at_neck", "time.tolerance",
+             "mesh.remesh_quality", "mesh.remesh_edge", "mesh.redistribute",
+             "mesh.redistribute_strength")
 
 
 def _resume(args, comm):

@@ -134,7 +134,10 @@ class RunOutput:
         for name, keep in (("timeseries.csv", self.nrows), ("frames.csv", self.nframes)):
             path = self.folder / name
             lines = path.read_text().splitlines(keepends=True)
-            path.write_text("".join(lines[: 1 + keep]))
+            lines = lines[: 1 + keep]
+            if name == "timeseries.csv":
+                lines = self._union_header(lines)
+            path.write_text("".join(lines))
         meta_path = self.folder / "meta.json"
         self.meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
         self.meta.setdefault("resumed", []).append({
@@ -147,6 +150,19 @@ class RunOutput:
         self._writer = csv.writer(self._csv)
         self._frames = open(self.folder / "frames.csv", "a", newline="")
         self._frames_writer = csv.writer(self._frames)
+
+    def _union_header(self, lines: list[str]) -> list[str]:
+        """A resume that switches on a diagnostic (redistribution, the error control) writes
+        more columns than the run had: the header becomes the old one plus the new columns, old
+        rows get NaN there, and columns the resumed run no longer writes get NaN from now on."""
+        header = next(csv.reader(lines[:1]))
+        added = [c for c in self.columns if c not in header]
+        self.columns = header + added
+        if not added:
+            return lines
+        pad = "," + ",".join(["nan"] * len(added))
+        return ([",".join(self.columns) + "\n"]
+                + [line.rstrip("\r\n") + pad + "\n" for line in lines[1:]])
 
     def frame(self, step: int, t: float, intersections: int, segment: int = 0) -> None:
         """One written shape frame: its index, step, time, intersection count, shapes file."""

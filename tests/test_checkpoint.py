@@ -123,3 +123,27 @@ def test_resume_extends_a_finished_run(tmp_path, reference):
     longer = _rows(out / "timeseries.csv")
     assert len(longer) == 51 and longer[-1]["t"] == pytest.approx(0.05)
     _compare(rows, longer[: len(rows)], 0.0)
+
+
+def test_resume_switching_on_redistribution_keeps_one_consistent_series(tmp_path, reference):
+    """A resume may switch on what only changes the future (redistribution, here): the series
+    gains the new column, NaN on the rows before, and every row has every column."""
+    rows, whole = reference
+    import csv
+    import shutil
+
+    out = tmp_path / "ale"
+    shutil.copytree(whole, out)
+    r = _cli("run", "--resume", str(out), "--set", "time.t_end=0.05",
+             "--set", "mesh.redistribute=true", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    with open(out / "timeseries.csv") as f:
+        table = list(csv.reader(f))
+    assert table[0][-1] == "redistribution_move"
+    assert all(len(line) == len(table[0]) for line in table)
+    longer = _rows(out / "timeseries.csv")
+    assert len(longer) == 51
+    assert np.isnan(longer[len(rows) - 1]["redistribution_move"])
+    assert longer[-1]["redistribution_move"] > 0  # the passes ran after the resume
+    _compare(rows, [{k: v for k, v in row.items() if k != "redistribution_move"}
+                    for row in longer[: len(rows)]], 0.0)
