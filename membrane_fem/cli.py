@@ -83,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     except RunFailure:
         return 3
     except MeshError as e:  # a remesh that did not give a valid surface
-        log.error("run stopped: %s; the checkpoint before it is unchanged", e)
+        log.error("run stopped: %s; the checkpoint before the remesh is kept as "
+                  "checkpoint.pre_remesh.npz", e)
         return 3
     except KeyboardInterrupt:
         return 130

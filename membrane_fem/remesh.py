@@ -43,6 +43,7 @@ class RemeshResult:
     h: float  # target edge length
     vertices_before: int
     vertices_after: int
+    straightened: int  # edges given a straight P2 node because a curved one inverted a cell
     quality_before: float  # min corner-triangle quality
     quality_after: float
     area_before: float  # of the curved (P2) surfaces
@@ -87,6 +88,20 @@ def area_volume(x: np.ndarray, cells: np.ndarray) -> tuple[float, float]:
     area = float(np.einsum("q,mq->", _QW, np.linalg.norm(j, axis=2)))
     volume = float(np.einsum("q,mq->", _QW, np.einsum("mqk,mqk->mq", X, j)) / 3.0)
     return area, volume
+
+
+#: Where the inversion test evaluates the P2 Jacobian normal (as geometry.InversionCheck).
+_CHECK = np.array([[0, 0], [1, 0], [0, 1], [0.5, 0], [0.5, 0.5], [0, 0.5], [1 / 3, 1 / 3]])
+
+
+def inverted(x: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Cells whose P2 Jacobian normal, at the corners, edge midpoints and centroid, points
+    against the normal of the flat corner triangle (the test of geometry.InversionCheck)."""
+    xc = x[cells]
+    dr, ds = _p2_basis_grad(_CHECK[:, 0], _CHECK[:, 1])
+    nrm = np.cross(np.einsum("qd,mdk->mqk", dr, xc), np.einsum("qd,mdk->mqk", ds, xc))
+    flat = np.cross(xc[:, 1] - xc[:, 0], xc[:, 2] - xc[:, 0])
+    return np.any(np.einsum("mqk,mk->mq", nrm, flat) <= 0.0, axis=1)
 
 
 def _quality(x: np.ndarray, tris: np.ndarray) -> np.ndarray:
@@ -176,11 +191,27 @@ def remesh(x: np.ndarray, cells: np.ndarray, *, h: float | None = None,
     x_new = np.concatenate([v_new, e_new])
     cells_new = np.concatenate([f1, len(v_new) + inverse.reshape(-1, 3)], axis=1)
     check_closed_oriented(v_new, f1)
+    # Where the surface bends on the scale of a cell, a lifted edge node can fold its cell over:
+    # such cells get straight edges (chord midpoints; a flat cell cannot invert), at most three
+    # rounds, since a straightened edge also changes the neighbour across it.
+    straight = np.zeros(len(edges), dtype=bool)
+    for _ in range(3):
+        bad = inverted(x_new, cells_new)
+        if not bad.any():
+            break
+        e_bad = cells_new[bad, 3:].ravel() - len(v_new)
+        straight[e_bad] = True
+        x_new[len(v_new) + e_bad] = 0.5 * (v_new[edges[e_bad, 0]] + v_new[edges[e_bad, 1]])
+    nbad = int(inverted(x_new, cells_new).sum())
+    if nbad:
+        raise MeshError(f"the remeshed surface has {nbad} inverted cell(s) even with straight "
+                        "edges")
     area1, volume1 = area_volume(x_new, cells_new)
     if not volume1 > 0:
         raise MeshError(f"the remeshed surface encloses a non-positive volume ({volume1:.3g})")
     return RemeshResult(
         x=x_new, cells=cells_new, h=h, vertices_before=len(verts), vertices_after=len(v_new),
+        straightened=int(straight.sum()),
         quality_before=float(_quality(xv, tris).min()),
         quality_after=float(_quality(v_new, f1).min()),
         area_before=area0, area_after=area1, volume_before=volume0, volume_after=volume1)

@@ -476,6 +476,8 @@ class Simulation:
             else:
                 grow = 1.5 if err == 0.0 else min(1.5, max(0.2, 0.9 * tol / err))
         dt = min(self.scene["time.dt_max"], grow * dt)
+        if not tol:  # fixed steps: the nominal step, or shorter where the limiter needs it
+            dt = min(dt, self.dt)
         if self.scene["time.adaptive"] and max_speed > 0:
             dt = min(dt, 0.95 * self.scene["time.max_move"] / max_speed)
         return self.on_grid(dt) if tol else dt
@@ -802,9 +804,9 @@ def run_scene(sim: Simulation, out: Path | None, progress: bool = True,
             raise RunFailure(at, float("nan"), f"{max_remeshes} remeshes reached")
         result = remesh_checkpoint(out, comm, h=sim.remesh_h)
         log.info("remesh %d at step %d: %d -> %d vertices (h = %.4g), min quality %.3f -> "
-                 "%.3f, area %+.2e, volume %+.2e (relative)", sim.remeshes + 1, at,
-                 result.vertices_before, result.vertices_after, result.h,
-                 result.quality_before, result.quality_after,
+                 "%.3f, %d straight edge(s), area %+.2e, volume %+.2e (relative)",
+                 sim.remeshes + 1, at, result.vertices_before, result.vertices_after, result.h,
+                 result.quality_before, result.quality_after, result.straightened,
                  result.area_after / result.area_before - 1.0,
                  result.volume_after / result.volume_before - 1.0)
         if result.quality_after <= sim.scene["mesh.remesh_quality"]:
@@ -812,7 +814,16 @@ def run_scene(sim: Simulation, out: Path | None, progress: bool = True,
                                                f"{result.quality_after:.3g} only, not above "
                                                f"mesh.remesh_quality")
         last = at
-        sim = Simulation(sim.scene, comm, resume=checkpoint.read(out, comm))
+        try:
+            sim = Simulation(sim.scene, comm, resume=checkpoint.read(out, comm))
+        except MeshError as e:  # put the state before the remesh back: it is the last good one
+            if comm.rank == 0:
+                import os
+
+                os.replace(out / "checkpoint.pre_remesh.npz", out / checkpoint.NAME)
+            comm.barrier()
+            raise RunFailure(at, float("nan"), f"the remeshed shape was refused ({e}); the "
+                                               "checkpoint before the remesh is restored") from e
 
 
 #: Automatic contact cutoff in units of the rest gap (paper's mesh: 2.25 x 0.067 R = 0.15 R).

@@ -13,7 +13,7 @@ import pytest
 from test_cli import _cli, _rows
 from test_mpi import _mpiexec
 
-from membrane_fem.remesh import area_volume, remesh, remesh_checkpoint, split_p2
+from membrane_fem.remesh import area_volume, inverted, remesh, remesh_checkpoint, split_p2
 from meshes.check import check_closed_oriented
 from meshes.sphere import sphere_arrays
 
@@ -35,6 +35,7 @@ def test_remeshed_sphere_is_closed_on_the_surface_and_equilateral():
     # every node (vertex and edge node) lies on the old P2 sphere: its error is P2's, ~h^3
     assert np.abs(np.linalg.norm(r.x, axis=1) - 1.0).max() < 3e-5
     assert r.quality_before < 0.75 and r.quality_after > 0.85
+    assert r.straightened == 0 and not inverted(r.x, r.cells).any()
     assert r.area_after == pytest.approx(4 * np.pi, rel=2e-5)
     assert r.volume_after == pytest.approx(4 * np.pi / 3, rel=2e-5)
     assert (r.area_after, r.volume_after) == pytest.approx(area_volume(r.x, r.cells))
@@ -130,3 +131,14 @@ def test_remeshed_run_independent_of_partition(tmp_path):
     for key in ("area", "volume", "E_b", "D", "min_quality"):
         x, y = np.array([r[key] for r in a]), np.array([r[key] for r in b])
         assert np.abs(x - y).max() <= 1e-8 * np.abs(x).max(), key
+
+
+def test_inversion_test_matches_the_runs_and_sees_a_folded_cell():
+    """``inverted`` (the numpy test the remesh uses to straighten edges) flags a cell whose edge
+    node is pushed past the opposite corner, and nothing on the sphere."""
+    x, cells = sphere_arrays(200, 2)
+    assert not inverted(x, cells).any()
+    c = cells[0]
+    x = x.copy()
+    x[c[3]] = x[c[0]] + 1.5 * (x[c[0]] - 0.5 * (x[c[1]] + x[c[2]]))  # edge 12's node beyond 0
+    assert inverted(x, cells)[0]
