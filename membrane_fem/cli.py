@@ -124,7 +124,10 @@ def _resume(args, comm):
             raise sc.SceneError(
                 f"scene {args.scene} does not match the run in {folder}: "
                 + ", ".join(f"{k} = {given[k]!r} (run: {scene[k]!r})" for k in differ))
-    return scene, checkpoint.read(folder, comm)
+    ck = checkpoint.read(folder, comm)
+    if overrides and comm.rank == 0:  # the run's settings from now on (meta.json: the history)
+        stored_path.write_text(sc.dumps(scene))
+    return scene, ck
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -140,6 +140,8 @@ def test_resume_switching_on_redistribution_keeps_one_consistent_series(tmp_path
     with open(out / "timeseries.csv") as f:
         table = list(csv.reader(f))
     assert table[0][-1] == "redistribution_move"
+    # the overrides are the run's settings from now on: a later resume keeps them
+    assert "redistribute = true" in (out / "scene.toml").read_text()
     assert all(len(line) == len(table[0]) for line in table)
     longer = _rows(out / "timeseries.csv")
     assert len(longer) == 51

@@ -1,0 +1,100 @@
+"""Folding to the mesh resolution: neck radius against time for runs that fold, with t_f.
+
+For each run folder: the neck radius of every frame (``membrane_fem.analysis.neck_series``, the
+rim detector), the mesh resolution h (mean corner edge), the remeshes (``meta.json``), t_cup
+(the first axisymmetric frame after contact) and t_f (``folding_time`` after t_cup: the neck
+at most h after three narrowing frames). Writes a figure and a JSON summary.
+
+Usage:
+    ./mf python scripts/fig_folding.py RUN [RUN ...] \\
+        [--figure docs/figures/folding.png] [--json docs/benchmarks/folding.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from membrane_fem import analysis
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def summarise(folder: Path) -> dict:
+    scene = (folder / "scene.toml").read_text()
+    gamma = float(next(line.split("=")[1] for line in scene.splitlines()
+                       if line.startswith("gamma")))
+    ts = analysis.read_timeseries(folder)
+    reg = analysis.regimes(ts)
+    necks = analysis.neck_series(folder)
+    t_cup = analysis.cup_time(necks, reg["t_b"])
+    after = next((v for v in (t_cup, reg["t_s_end"], reg["t_b"]) if v), None)
+    t_f = analysis.folding_time(necks, after=after)
+    meta = json.loads((folder / "meta.json").read_text())
+    status = json.loads((folder / "status.json").read_text())
+    ok = np.isfinite(necks["r_neck"])
+    return {
+        "folder": str(folder), "gamma": gamma, "t_b": reg["t_b"], "t_s_end": reg["t_s_end"],
+        "t_cup": t_cup, "t_f": t_f, "folding_duration_cup": None if t_f is None or t_cup is None
+        else t_f - t_cup, "t_last": float(ts["t"][-1]), "status": status.get("status"),
+        "stopped_at_neck": status.get("stopped_at_neck"),
+        "r_neck_last": float(necks["r_neck"][ok][-1]) if ok.any() else None,
+        "h_last": float(necks["h"][-1]),
+        "remeshes": [{k: r[k] for k in ("step", "t", "vertices_before", "vertices_after",
+                                        "quality_before", "quality_after")}
+                     for r in meta.get("remeshes", [])],
+        "resumed": [{k: r.get(k) for k in ("step", "t", "command")}
+                    for r in meta.get("resumed", [])],
+        "neck": {"t": necks["t"].tolist(), "r_neck": [None if not np.isfinite(v) else float(v)
+                                                     for v in necks["r_neck"]],
+                 "h": necks["h"].tolist(), "spread": necks["spread"].tolist()},
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", type=Path)
+    ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "folding.png")
+    ap.add_argument("--json", type=Path, default=ROOT / "docs" / "benchmarks" / "folding.json")
+    args = ap.parse_args()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [summarise(f) for f in args.runs]
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for k, r in enumerate(runs):
+        c = f"C{k}"
+        t = np.array(r["neck"]["t"])
+        rn = np.array([np.nan if v is None else v for v in r["neck"]["r_neck"]])
+        ax.plot(t, rn, ".-", color=c, ms=3, lw=0.8, label=f"$\\Gamma$ = {r['gamma']:g}")
+        ax.plot(t, r["neck"]["h"], ":", color=c, lw=0.8)
+        for m in r["remeshes"]:
+            ax.axvline(m["t"], color=c, lw=0.5, alpha=0.5)
+        if r["t_cup"]:
+            ax.axvline(r["t_cup"], color=c, ls="--", lw=0.8)
+        if r["t_f"]:
+            ax.plot([r["t_f"]], [rn[np.argmin(np.abs(t - r["t_f"]))]], "*", color=c, ms=12)
+    ax.set_xlabel("t / t_c")
+    ax.set_ylabel("neck radius / R")
+    ax.set_ylim(0, 1)
+    ax.set_title("neck radius (dots), mesh resolution h (dotted), t_cup (dashed),\n"
+                 "remeshes (thin lines), t_f (star)", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    args.figure.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.figure, dpi=130)
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps({"runs": runs}, indent=1) + "\n")
+    for r in runs:
+        print(f"Gamma = {r['gamma']:g}: t_b {r['t_b']}, t_cup {r['t_cup']}, t_f {r['t_f']}, "
+              f"t_f - t_cup {r['folding_duration_cup']}, last neck {r['r_neck_last']} "
+              f"(h {r['h_last']:.4f}) at t {r['t_last']:.4f}, {len(r['remeshes'])} remesh(es)")
+
+
+if __name__ == "__main__":
+    main()
