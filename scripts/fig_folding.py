@@ -66,7 +66,26 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     runs = [summarise(f) for f in args.runs]
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig = plt.figure(figsize=(4.0 * (2 + len(runs)) * 0.8, 4.2))
+    grid = fig.add_gridspec(1, 2 + len(runs))
+    ax = fig.add_subplot(grid[0, :2])
+    for k, (r, folder) in enumerate(zip(runs, args.runs)):  # the last frame, cut by a plane
+        last = sorted((folder / "frames").glob("[0-9]*.npz"))[-1]  # through the rim's axis
+        with np.load(last) as d:
+            x, cells, t_last = d["x"], d["cells"], float(d["t"])
+        found = analysis.rim(x, cells)
+        c, a = (found[0], found[1]) if found else analysis.symmetry_axis(x)
+        e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(a, e1)
+        p = x - c
+        near = np.abs(p @ e2) < 0.5 * r["h_last"]
+        cut = fig.add_subplot(grid[0, 2 + k])
+        cut.plot(p[near] @ e1, p[near] @ a, ".", ms=2, color=f"C{k}")
+        cut.set_aspect("equal")
+        cut.set_title(f"$\\Gamma$ = {r['gamma']:g}, t = {t_last:.3f}\nnodes within h/2 of a "
+                      "plane through the axis", fontsize=8)
+        cut.tick_params(labelsize=7)
     for k, r in enumerate(runs):
         c = f"C{k}"
         t = np.array(r["neck"]["t"])
@@ -88,8 +107,21 @@ def main() -> None:
     fig.tight_layout()
     args.figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.figure, dpi=130)
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from sweep import power_law
+
+    fits = {}
+    for key in ("t_f", "folding_duration_cup"):
+        pts = sorted((r["gamma"], r[key]) for r in runs if r[key])
+        fits[key] = power_law([p[0] for p in pts], [p[1] for p in pts])
+        if fits[key]:
+            print(f"{key} ~ Gamma^({fits[key]['exponent']:.3f} +- {fits[key]['stderr']:.3f}) "
+                  f"over {fits[key]['points']} Gamma (paper: t_f ~ Gamma^-2/3)")
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps({"runs": runs}, indent=1) + "\n")
+    args.json.write_text(json.dumps({"fits": fits, "paper": -2 / 3, "runs": runs}, indent=1)
+                         + "\n")
     for r in runs:
         print(f"Gamma = {r['gamma']:g}: t_b {r['t_b']}, t_cup {r['t_cup']}, t_f {r['t_f']}, "
               f"t_f - t_cup {r['folding_duration_cup']}, last neck {r['r_neck_last']} "

@@ -9,12 +9,13 @@ over those choices next to the default fit's standard error. The shape detector'
 duration t_cup - t_b (the first axisymmetric frame after contact, membrane_fem.analysis.cup_time)
 is drawn where a run reached the cup. The paper's laws (t_b ~ Gamma^-2,
 t_s ~ Gamma^-1.48) are drawn through the geometric mean of our points, for the slope only.
-The folding time is not drawn: no run here reaches the end of folding (docs/analysis.md).
+``--tf`` (``scripts/fig_folding.py``'s JSON) adds the folding runs that reached t_f: the
+duration t_f - t_cup and the paper's t_f ~ Gamma^-2/3 through their geometric mean.
 
 Usage:
     ./mf python scripts/fig_timescales.py \\
         [--tb docs/benchmarks/timescales_tb_3230_sphere.json] \\
-        [--ts docs/benchmarks/timescales_ts_800.json]
+        [--ts docs/benchmarks/timescales_ts_800.json] [--tf docs/benchmarks/folding.json]
 """
 
 from __future__ import annotations
@@ -27,13 +28,14 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 B = ROOT / "docs" / "benchmarks"
-PAPER = {"t_b": -2.0, "smoothing_duration": -1.48}
+PAPER = {"t_b": -2.0, "smoothing_duration": -1.48, "folding_duration": -2.0 / 3.0}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tb", type=Path, default=B / "timescales_tb_3230_sphere.json")
     ap.add_argument("--ts", type=Path, default=B / "timescales_ts_800.json")
+    ap.add_argument("--tf", type=Path, default=B / "folding.json")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "timescales.png")
     ap.add_argument("--json", type=Path, default=B / "timescales.json")
     args = ap.parse_args()
@@ -62,6 +64,15 @@ def main() -> None:
                                                if r.get("t_b") and not r.get("cup_duration")],
                                "moment_spread_last": {r["gamma"]: r.get("moment_spread_last")
                                                       for r in ts["runs"]}}
+    if args.tf.exists():
+        tf = json.loads(args.tf.read_text())
+        summary["folding_duration"] = {
+            "source": str(args.tf.relative_to(ROOT)) if args.tf.is_relative_to(ROOT)
+            else str(args.tf), "fit": tf["fits"]["folding_duration_cup"],
+            "paper": PAPER["folding_duration"],
+            "points": {r["gamma"]: r["folding_duration_cup"] for r in tf["runs"]
+                       if r.get("folding_duration_cup")},
+            "not_reached": [r["gamma"] for r in tf["runs"] if not r.get("t_f")]}
     args.json.write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=1))
 
@@ -72,8 +83,11 @@ def main() -> None:
 
     fig, ax = plt.subplots(figsize=(6.8, 3.8))
     for key, marker, label in (("t_b", "o", "$t_b$"), ("smoothing_duration", "s", "$t_s$"),
-                               ("cup_duration", "D", "$t_s$ (cup)")):
-        s = summary[key]
+                               ("cup_duration", "D", "$t_s$ (cup)"),
+                               ("folding_duration", "^", "$t_f$ ($-t_{cup}$)")):
+        s = summary.get(key)
+        if s is None:
+            continue
         if not s["points"]:
             continue
         g = np.array(sorted(s["points"]))
