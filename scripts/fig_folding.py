@@ -69,8 +69,8 @@ def main() -> None:
     fig = plt.figure(figsize=(4.0 * (2 + len(runs)) * 0.8, 4.2))
     grid = fig.add_gridspec(1, 2 + len(runs))
     ax = fig.add_subplot(grid[0, :2])
-    for k, (r, folder) in enumerate(zip(runs, args.runs)):  # the last frame, cut by a plane
-        last = sorted((folder / "frames").glob("[0-9]*.npz"))[-1]  # through the rim's axis
+    for k, (r, folder) in enumerate(zip(runs, args.runs, strict=True)):  # the last frame, cut
+        last = sorted((folder / "frames").glob("[0-9]*.npz"))[-1]  # by a plane through the rim axis
         with np.load(last) as d:
             x, cells, t_last = d["x"], d["cells"], float(d["t"])
         found = analysis.rim(x, cells)
