@@ -280,11 +280,11 @@ def _neck_at_rim(x: np.ndarray, cells: np.ndarray, bin_width: float,
     return {"r_neck": float(r[i]), "z_neck": z_neck, "r_mouth": r_rim}
 
 
-def neck_series(folder: str | Path) -> dict[str, np.ndarray]:
-    """Neck radius of every frame of a run (``frames/NNNN.npz``): arrays ``t``, ``r_neck``
-    (NaN where :func:`neck_radius` finds no single open end) and ``h``, the mean edge length of
-    the frame's corner triangles (the mesh resolution)."""
-    files = sorted((Path(folder) / "frames").glob("[0-9]*.npz"))
+def neck_series(folder: str | Path, frames: int | None = None) -> dict[str, np.ndarray]:
+    """Neck radius of every frame of a run (``frames/NNNN.npz``, the first ``frames`` only if
+    given): arrays ``t``, ``r_neck`` (NaN where :func:`neck_radius` finds no neck), ``h``, the
+    mean edge length of the frame's corner triangles (the mesh resolution), and ``spread``."""
+    files = sorted((Path(folder) / "frames").glob("[0-9]*.npz"))[:frames]
     t, r, h, spread = [], [], [], []
     for f in files:
         with np.load(f) as d:

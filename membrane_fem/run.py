@@ -548,6 +548,20 @@ class Simulation:
             row.update({f"S_{l}": float(S[l]) for l in range(2, self.spectrum_lmax + 1)})
         return row
 
+    def _restore_necks(self, out: Path, nframes: int) -> None:
+        """On a resume (and so after a remesh), the neck series and the first-contact time of
+        the frames and rows already written, so ``time.stop_at_neck`` sees the whole run."""
+        from membrane_fem import analysis
+
+        data = None
+        if self.comm.rank == 0:
+            necks = analysis.neck_series(out, frames=nframes)
+            ts = analysis.read_timeseries(out)
+            hit = np.flatnonzero(ts.get("contact_flagged", np.zeros(0)) > 0)
+            data = ({k: list(map(float, necks[k])) for k in ("t", "r_neck", "h")},
+                    float(ts["t"][hit[0]]) if len(hit) else None)
+        self.necks, self.t_contact = self.comm.bcast(data, root=0)
+
     def frame(self, writer: RunOutput | None, step: int, t: float, segment: int = 0):
         """Per-frame diagnostics: self-intersection count (frames.csv), surface snapshot (npz).
 
@@ -604,6 +618,8 @@ class Simulation:
             self.max_intersections = int(ck["max_intersections"])
             segment = int(ck["segment"]) + 1
             log.info("resuming at step %d, t = %.6g (shape segment %d)", step, t, segment)
+        if ck is not None and out is not None and self.scene["time.stop_at_neck"]:
+            self._restore_necks(out, writer.nframes if writer else 0)
         shapes = None
         if out is not None and self.scene["output.shapes"]:
             name = "shapes.bp" if segment == 0 else f"shapes.r{segment}.bp"

@@ -249,3 +249,25 @@ def test_no_neck_on_a_meshed_sphere_and_the_rim_of_an_open_cup():
     x, tris = _revolve_mesh(cup)
     out = analysis.neck_radius(x, tris)
     assert out is not None and 0.45 < out["r_neck"] <= out["r_mouth"] + 0.05
+
+
+def test_a_resumed_run_restores_the_neck_series_of_its_frames(tmp_path):
+    """After a resume (every remesh is one) time.stop_at_neck sees the frames already written."""
+    from mpi4py import MPI
+
+    from membrane_fem import checkpoint
+    from membrane_fem import scene as sc
+    from membrane_fem.output import prepare_folder
+    from membrane_fem.run import Simulation
+
+    s = sc.load("relax", {"mesh.vertices": 200, "time.dt": 1e-3, "time.t_end": 0.006,
+                          "output.every": 2, "time.stop_at_neck": True})
+    out = prepare_folder(MPI.COMM_WORLD, tmp_path / "run", False)
+    first = Simulation(s)
+    first.run(out, progress=False)
+    assert len(first.necks["t"]) == 4  # frames at steps 0, 2, 4, 6; a sphere has no neck
+    ck = checkpoint.read(out, MPI.COMM_WORLD)
+    again = Simulation(dict(s), resume=ck)
+    again._restore_necks(out, int(ck["frames"]))
+    assert again.necks["t"] == pytest.approx(first.necks["t"])
+    assert np.all(np.isnan(again.necks["r_neck"])) and again.t_contact is None
