@@ -14,7 +14,9 @@ needs fewer cells around the neck, i.e. a new connectivity. This module makes it
    (l0, l1, l2), and the point is placed at X_c(l1, l2), the old cell's P2 map. The lift is
    continuous across cells (the P2 maps agree on shared edges), so the new mesh interpolates the
    old curved surface, and every new node lies on it.
-3. The new cells are written in basix P2 order (corners, then edges 12, 02, 01).
+3. The new cells are written in basix P2 order (corners, then edges 12, 02, 01). A cell that a
+   lifted edge node folds over (where the surface bends on the scale of a cell) gets straight
+   edges instead, up to three rounds; a mesh that still inverts is refused.
 
 The default target h = sqrt(2 A / (sqrt(3) N)) is the edge of an equilateral triangulation with
 the current area A and vertex count N, so the resolution stays what the run started with.
