@@ -3,7 +3,10 @@
 For each run folder: the neck radius of every frame (``membrane_fem.analysis.neck_series``, the
 rim detector), the mesh resolution h (mean corner edge), the remeshes (``meta.json``), t_cup
 (the first axisymmetric frame after contact) and t_f (``folding_time`` after t_cup: the neck
-at most h after three narrowing frames). Writes a figure and a JSON summary.
+at most h after three narrowing frames), and three folding durations: t_f - t_cup, t_f - t_s
+(the energy detector) and the neck's closing time t_f - t_0.3, t_0.3 being the last frame
+before t_f with a neck wider than 0.3 R (or none: the start of the final narrowing). Writes a
+figure and a JSON summary with the power-law fits of each against Gamma.
 
 Usage:
     ./mf python scripts/fig_folding.py RUN [RUN ...] \\
@@ -23,6 +26,22 @@ from membrane_fem import analysis
 ROOT = Path(__file__).resolve().parents[1]
 
 
+#: The neck radius (units R) from which the closing time t_f - t_0.3 is counted.
+CLOSING_FROM = 0.3
+
+
+def closing_start(necks: dict, t_f: float | None, r0: float = CLOSING_FROM) -> float | None:
+    """The first frame of the last stretch before t_f in which every frame has a neck of at
+    most ``r0``."""
+    if t_f is None:
+        return None
+    t, r = necks["t"], necks["r_neck"]
+    before = np.flatnonzero(t <= t_f)
+    wide = before[~(r[before] <= r0)]  # wider than r0, or no neck
+    k = wide[-1] + 1 if len(wide) else before[0]
+    return float(t[k])
+
+
 def summarise(folder: Path) -> dict:
     scene = (folder / "scene.toml").read_text()
     gamma = float(next(line.split("=")[1] for line in scene.splitlines()
@@ -33,13 +52,17 @@ def summarise(folder: Path) -> dict:
     t_cup = analysis.cup_time(necks, reg["t_b"])
     after = next((v for v in (t_cup, reg["t_s_end"], reg["t_b"]) if v), None)
     t_f = analysis.folding_time(necks, after=after)
+    t_03 = closing_start(necks, t_f)
     meta = json.loads((folder / "meta.json").read_text())
     status = json.loads((folder / "status.json").read_text())
     ok = np.isfinite(necks["r_neck"])
     return {
         "folder": str(folder), "gamma": gamma, "t_b": reg["t_b"], "t_s_end": reg["t_s_end"],
         "t_cup": t_cup, "t_f": t_f, "folding_duration_cup": None if t_f is None or t_cup is None
-        else t_f - t_cup, "t_last": float(ts["t"][-1]), "status": status.get("status"),
+        else t_f - t_cup, "folding_duration_ts": None if t_f is None or not reg["t_s_end"]
+        else t_f - reg["t_s_end"], "t_neck_0.3": t_03,
+        "neck_closing": None if t_f is None else t_f - t_03,
+        "t_last": float(ts["t"][-1]), "status": status.get("status"),
         "stopped_at_neck": status.get("stopped_at_neck"),
         "r_neck_last": float(necks["r_neck"][ok][-1]) if ok.any() else None,
         "h_last": float(necks["h"][-1]),
@@ -113,7 +136,7 @@ def main() -> None:
     from sweep import power_law
 
     fits = {}
-    for key in ("t_f", "folding_duration_cup"):
+    for key in ("t_f", "folding_duration_cup", "folding_duration_ts", "neck_closing"):
         pts = sorted((r["gamma"], r[key]) for r in runs if r[key])
         fits[key] = power_law([p[0] for p in pts], [p[1] for p in pts])
         if fits[key]:
@@ -124,7 +147,8 @@ def main() -> None:
                          + "\n")
     for r in runs:
         print(f"Gamma = {r['gamma']:g}: t_b {r['t_b']}, t_cup {r['t_cup']}, t_f {r['t_f']}, "
-              f"t_f - t_cup {r['folding_duration_cup']}, last neck {r['r_neck_last']} "
+              f"t_f - t_cup {r['folding_duration_cup']}, t_f - t_s {r['folding_duration_ts']}, "
+              f"closing {r['neck_closing']}, last neck {r['r_neck_last']} "
               f"(h {r['h_last']:.4f}) at t {r['t_last']:.4f}, {len(r['remeshes'])} remesh(es)")
 
 
