@@ -57,12 +57,13 @@ def _revolve(profile: np.ndarray, n_phi: int = 120) -> np.ndarray:
     return pts @ q.T + [0.3, -0.2, 0.1]
 
 
-def _stomatocyte(rn=0.1, rt=0.1, zc=0.8, zi=0.2, m=400):
-    """Outer sphere, toroidal neck (least radius rn) and inner sphere, as a profile."""
+def _stomatocyte(rn=0.1, rt=0.1, zc=0.8, zi=0.2, m=400, m_neck=None):
+    """Pole to pole: outer sphere up to the mouth, around the toroidal neck (least radius rn at
+    height zc, tube radius rt), down the inner sphere to its pole, as a (rho, z) profile."""
     R1 = np.hypot(rn + rt, zc + rt)
-    t1 = np.linspace(np.arctan2(rn + rt, zc + rt), np.pi, m)
+    t1 = np.linspace(np.pi, np.arctan2(rn + rt, zc + rt), m)
     outer = np.column_stack([R1 * np.sin(t1), R1 * np.cos(t1)])
-    f = np.linspace(-np.pi / 2, np.pi / 2, m // 4)
+    f = np.linspace(np.pi / 2, -np.pi / 2, (m_neck or m // 4) + 2)[1:-1]
     neck = np.column_stack([rn + rt - rt * np.cos(f), zc + rt * np.sin(f)])
     R2 = np.hypot(rn + rt, zc - rt - zi)
     t2 = np.linspace(np.arctan2(rn + rt, zc - rt - zi), np.pi, m)
@@ -131,7 +132,7 @@ def test_neck_series_and_folding_time(tmp_path):
     radii = [0.3, 0.2, 0.1, 0.05]
     for k, rn in enumerate(radii):
         x = _revolve(_stomatocyte(rn=rn))
-        cells = np.array([[0, 1, 2, 3, 4, 5]])  # only used for the edge length h
+        cells = np.array([[130, 250, 370, 490, 610, 730]])  # only used for the edge length h
         np.savez(frames / f"{k:04d}.npz", x=x, cells=cells, t=0.1 * k, step=k)
     necks = analysis.neck_series(tmp_path)
     assert np.allclose(necks["t"], [0.0, 0.1, 0.2, 0.3])
@@ -208,25 +209,11 @@ def _revolve_mesh(profile: np.ndarray, n_phi: int = 48) -> tuple[np.ndarray, np.
     return x @ q.T + [0.3, -0.2, 0.1], np.array(tris)
 
 
-def _stomatocyte_profile(rn, rt=0.12, zc=0.5, zi=0.1, m=40):
-    """Pole to pole: outer sphere up to the mouth, around the toroidal neck (least radius rn at
-    height zc), down the inner sphere to its pole."""
-    R1 = np.hypot(rn + rt, zc + rt)
-    t1 = np.linspace(np.pi, np.arctan2(rn + rt, zc + rt), m)
-    outer = np.column_stack([R1 * np.sin(t1), R1 * np.cos(t1)])
-    f = np.linspace(np.pi / 2, -np.pi / 2, 12)[1:-1]
-    neck = np.column_stack([rn + rt - rt * np.cos(f), zc + rt * np.sin(f)])
-    R2 = np.hypot(rn + rt, zc - rt - zi)
-    t2 = np.linspace(np.arctan2(rn + rt, zc - rt - zi), np.pi, m)
-    inner = np.column_stack([R2 * np.sin(t2), zi + R2 * np.cos(t2)])
-    return np.vstack([outer, neck, inner])
-
-
 @pytest.mark.parametrize("rn", [0.03, 0.08, 0.2])
 def test_neck_at_the_rim_of_a_meshed_stomatocyte(rn):
     """With the cells, the neck is found about the rim's axis even when it is narrower than the
     bins (~0.1 here, where the axis-crossing test of the point method would call it closed)."""
-    x, tris = _revolve_mesh(_stomatocyte_profile(rn))
+    x, tris = _revolve_mesh(_stomatocyte(rn, rt=0.12, zc=0.5, zi=0.1, m=40, m_neck=10))
     out = analysis.neck_radius(x, tris)
     assert out is not None
     # nodes sit on rings of 48: their least distance to the axis is rn up to the profile's
