@@ -89,9 +89,9 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     runs = [summarise(f) for f in args.runs]
-    fig = plt.figure(figsize=(4.0 * (2 + len(runs)) * 0.8, 4.2))
-    grid = fig.add_gridspec(1, 2 + len(runs))
-    ax = fig.add_subplot(grid[0, :2])
+    fig = plt.figure(figsize=(max(7.0, 2.6 * len(runs)), 7.4))
+    grid = fig.add_gridspec(2, len(runs), height_ratios=[1.3, 1.0])
+    ax = fig.add_subplot(grid[0, :])
     for k, (r, folder) in enumerate(zip(runs, args.runs, strict=True)):  # the last frame, cut
         last = sorted((folder / "frames").glob("[0-9]*.npz"))[-1]  # by a plane through the rim axis
         with np.load(last) as d:
@@ -103,11 +103,10 @@ def main() -> None:
         e2 = np.cross(a, e1)
         p = x - c
         near = np.abs(p @ e2) < 0.5 * r["h_last"]
-        cut = fig.add_subplot(grid[0, 2 + k])
+        cut = fig.add_subplot(grid[1, k])
         cut.plot(p[near] @ e1, p[near] @ a, ".", ms=2, color=f"C{k}")
         cut.set_aspect("equal")
-        cut.set_title(f"$\\Gamma$ = {r['gamma']:g}, t = {t_last:.3f}\nnodes within h/2 of a "
-                      "plane through the axis", fontsize=8)
+        cut.set_title(f"$\\Gamma$ = {r['gamma']:g}, t = {t_last:.3f}", fontsize=8)
         cut.tick_params(labelsize=7)
     for k, r in enumerate(runs):
         c = f"C{k}"
@@ -124,8 +123,9 @@ def main() -> None:
     ax.set_xlabel("t / t_c")
     ax.set_ylabel("neck radius / R")
     ax.set_ylim(0, 1)
-    ax.set_title("neck radius (dots), mesh resolution h (dotted), t_cup (dashed),\n"
-                 "remeshes (thin lines), t_f (star)", fontsize=9)
+    ax.set_title("neck radius (dots), mesh resolution h (dotted), t_cup (dashed), remeshes "
+                 "(thin lines), t_f (star); below: the last frame, nodes within h/2 of a "
+                 "plane through the rim's axis", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
     args.figure.parent.mkdir(parents=True, exist_ok=True)

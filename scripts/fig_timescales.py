@@ -106,7 +106,7 @@ def main() -> None:
             continue  # the same paper law as the energy detector's t_s
         mid = np.exp(np.mean(np.log(g))), np.exp(np.mean(np.log(y)))
         ax.loglog(g, mid[1] * (g / mid[0]) ** s["paper"], ":", color="0.4", lw=1,
-                  label=f"paper $\\Gamma^{{{s['paper']:g}}}$")
+                  label=f"paper $\\Gamma^{{{s['paper']:.3g}}}$")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(r"$\Gamma$")
