@@ -83,8 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     except RunFailure:
         return 3
     except MeshError as e:  # a remesh that did not give a valid surface
-        log.error("run stopped: %s; the checkpoint before the remesh is kept as "
-                  "checkpoint.pre_remesh.npz", e)
+        log.error("run stopped: %s; the checkpoint is unchanged", e)
         return 3
     except KeyboardInterrupt:
         return 130
