@@ -57,7 +57,8 @@ KEYS: dict[str, Key] = {
     "mesh.remesh_quality": Key(float, 0.0, lambda q: math.isfinite(q) and 0.0 <= q <= 0.6,
                                "a number in [0, 0.6]",
                                doc="remesh the shape (new connectivity, membrane_fem/remesh.py) "
-                                   "when the min triangle quality falls below this; 0: never"),
+                                   "when the min triangle quality falls below this; 0: never "
+                                   "(needs an output folder with checkpoints)"),
     "mesh.remesh_edge": Key(float, 0.0, lambda h: math.isfinite(h) and h >= 0.0, ">= 0",
                             doc="target edge length of a remesh; 0: the equilateral edge of "
                                 "the current area and vertex count"),
@@ -263,6 +264,9 @@ def resolve(scene: dict[str, Any]) -> dict[str, Any]:
     if scene["time.tolerance"] and scene["time.scheme"] != "extrapolated":
         raise SceneError("time.tolerance needs time.scheme = \"extrapolated\" (its error "
                          "estimate is the difference of the Euler and two-half-step shapes)")
+    if scene["mesh.remesh_quality"] and not scene["output.checkpoints"]:
+        raise SceneError("mesh.remesh_quality needs output.checkpoints = true (a remesh "
+                         "replaces the checkpoint's shape and resumes from it)")
     if scene["time.stop_at_contact"] and not scene["contact.enabled"]:
         raise SceneError("time.stop_at_contact needs contact.enabled = true (first contact is "
                          "detected by the contact module's face flags)")

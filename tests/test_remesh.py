@@ -115,6 +115,8 @@ def test_run_remeshes_below_the_quality_threshold_and_goes_on(tmp_path):
 def test_remesh_quality_is_validated(tmp_path):
     r = _cli(*REMESH_RUN[:-1], "--set", "mesh.remesh_quality=0.9", "--out", str(tmp_path / "b"))
     assert r.returncode == 2 and "mesh.remesh_quality" in r.stderr
+    r = _cli(*REMESH_RUN[:-1], "--set", "output.checkpoints=false", "--out", str(tmp_path / "c"))
+    assert r.returncode == 2 and "needs output.checkpoints" in r.stderr
 
 
 @pytest.mark.skipif(_mpiexec() is None, reason="no mpiexec next to the interpreter or on PATH")
