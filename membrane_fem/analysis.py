@@ -280,6 +280,15 @@ def _neck_at_rim(x: np.ndarray, cells: np.ndarray, bin_width: float,
     return {"r_neck": float(r[i]), "z_neck": z_neck, "r_mouth": r_rim}
 
 
+def frame_neck(x: np.ndarray, cells: np.ndarray) -> tuple[float, float]:
+    """One frame's neck radius (NaN if :func:`neck_radius` finds none) and mesh resolution h,
+    the mean edge length of its corner triangles: the two numbers the t_f detector compares."""
+    neck = neck_radius(x, cells if cells.shape[0] > 1 else None)
+    corners = x[cells[:, :3]]
+    edges = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)
+    return (np.nan if neck is None else neck["r_neck"]), float(edges.mean())
+
+
 def neck_series(folder: str | Path, frames: int | None = None) -> dict[str, np.ndarray]:
     """Neck radius of every frame of a run (``frames/NNNN.npz``, the first ``frames`` only if
     given): arrays ``t``, ``r_neck`` (NaN where :func:`neck_radius` finds no neck), ``h``, the
@@ -289,12 +298,10 @@ def neck_series(folder: str | Path, frames: int | None = None) -> dict[str, np.n
     for f in files:
         with np.load(f) as d:
             x, cells, tt = d["x"], d["cells"], float(d["t"])
-        neck = neck_radius(x, cells if cells.shape[0] > 1 else None)
-        corners = x[cells[:, :3]]
-        edges = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)
+        rn, hh = frame_neck(x, cells)
         t.append(tt)
-        r.append(np.nan if neck is None else neck["r_neck"])
-        h.append(float(edges.mean()))
+        r.append(rn)
+        h.append(hh)
         spread.append(moment_spread(x))
     return {"t": np.array(t), "r_neck": np.array(r), "h": np.array(h),
             "spread": np.array(spread)}

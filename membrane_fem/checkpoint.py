@@ -37,12 +37,18 @@ def write(folder: Path, mesh, state: dict[str, Any],
     x, cells = surface if surface is not None else gather_surface(mesh)
     if mesh.comm.rank != 0:
         return
-    tmp = folder / (NAME + ".tmp")
+    save(folder, {"x": x, "cells": cells, **state})
+
+
+def save(folder: Path, data: dict[str, Any]) -> None:
+    """``folder/checkpoint.npz`` from its arrays, through a temporary file, ``fsync`` and
+    ``os.replace`` (the caller is rank 0)."""
+    tmp = Path(folder) / (NAME + ".tmp")
     with open(tmp, "wb") as f:
-        np.savez(f, x=x, cells=cells, **{k: np.asarray(v) for k, v in state.items()})
+        np.savez(f, **{k: np.asarray(v) for k, v in data.items()})
         f.flush()
         os.fsync(f.fileno())
-    os.replace(tmp, folder / NAME)
+    os.replace(tmp, Path(folder) / NAME)
 
 
 def read(folder: Path, comm: MPI.Comm) -> dict[str, Any]:

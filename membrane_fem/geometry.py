@@ -148,13 +148,14 @@ def mean_edge_length(mesh: dmesh.Mesh) -> float:
 
 
 def equilateral_edge(mesh: dmesh.Mesh) -> float:
-    """Edge length h of an equilateral triangulation with the mesh's (corner) area and vertex
-    count N: a closed surface has ~2N triangles of area sqrt(3) h^2 / 4 each."""
+    """:func:`membrane_fem.remesh.equilateral_edge` for the mesh's corner area and vertex
+    count."""
+    from membrane_fem.remesh import equilateral_edge as edge
+
     xc = cell_corners(mesh)
     area = 0.5 * np.linalg.norm(np.cross(xc[:, 1] - xc[:, 0], xc[:, 2] - xc[:, 0]), axis=1)
     total = mesh.comm.allreduce(float(area.sum()), op=MPI.SUM)
-    nverts = mesh.topology.index_map(0).size_global
-    return float(np.sqrt(2.0 * total / (np.sqrt(3.0) * nverts)))
+    return edge(total, mesh.topology.index_map(0).size_global)
 
 
 def gather_surface(mesh: dmesh.Mesh) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:

@@ -54,6 +54,12 @@ class RemeshResult:
     volume_after: float
 
 
+def equilateral_edge(area: float, nverts: int) -> float:
+    """Edge length h of an equilateral triangulation of a closed surface with this area and
+    vertex count: it has ~2N triangles of area sqrt(3) h^2 / 4 each."""
+    return float(np.sqrt(2.0 * area / (np.sqrt(3.0) * nverts)))
+
+
 def p2_basis(r: np.ndarray, s: np.ndarray) -> np.ndarray:
     """The six P2 basis functions (basix order) at reference points; shape r.shape + (6,)."""
     l0, l1, l2 = 1.0 - r - s, r, s
@@ -173,7 +179,7 @@ def remesh(x: np.ndarray, cells: np.ndarray, *, h: float | None = None,
     xv = x[verts]
     area0, volume0 = area_volume(x, cells)
     if h is None:
-        h = float(np.sqrt(2.0 * area0 / (np.sqrt(3.0) * len(verts))))
+        h = equilateral_edge(area0, len(verts))
     if not (np.isfinite(h) and h > 0):
         raise MeshError(f"remesh target edge length must be positive, got {h!r}")
     # the flat triangulation through all P2 nodes follows the curved cells far more closely
@@ -237,7 +243,7 @@ def remesh_checkpoint(folder, comm, *, h: float | None = None,
     import shutil
     from pathlib import Path
 
-    from membrane_fem.checkpoint import NAME
+    from membrane_fem.checkpoint import NAME, save
 
     folder = Path(folder)
     result, err = None, None
@@ -249,12 +255,7 @@ def remesh_checkpoint(folder, comm, *, h: float | None = None,
             shutil.copyfile(folder / NAME, folder / "checkpoint.pre_remesh.npz")
             data["x"], data["cells"] = result.x, result.cells
             data["remeshes"] = np.asarray(int(data.get("remeshes", 0)) + 1)
-            tmp = folder / (NAME + ".tmp")
-            with open(tmp, "wb") as f:
-                np.savez(f, **data)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, folder / NAME)
+            save(folder, data)
             meta_path = folder / "meta.json"
             meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
             record = {k: v for k, v in dataclasses.asdict(result).items()

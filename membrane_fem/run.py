@@ -593,13 +593,9 @@ class Simulation:
             if self.comm.rank == 0:
                 from membrane_fem import analysis
 
-                neck = analysis.neck_radius(x, cells) or {}
-                corners = x[cells[:, :3]]
-                neck["h"] = float(np.linalg.norm(corners - np.roll(corners, 1, axis=1),
-                                                 axis=2).mean())
-            neck = self.comm.bcast(neck, root=0)
-            for key, value in (("t", t), ("r_neck", neck.get("r_neck", np.nan)),
-                               ("h", neck["h"])):
+                neck = analysis.frame_neck(x, cells)
+            r_neck, h = self.comm.bcast(neck, root=0)
+            for key, value in (("t", t), ("r_neck", r_neck), ("h", h)):
                 self.necks[key].append(value)
         if writer:
             writer.frame(step, t, n, segment)
