@@ -137,21 +137,12 @@ def _lift(points: np.ndarray, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
     import gpytoolbox
 
     sub = split_p2(cells)
-    _, face, _ = gpytoolbox.squared_distance(points, x, F=sub, use_cpp=True)
+    # the closest point's sub-triangle and its barycentric coordinates there
+    _, face, bary = gpytoolbox.squared_distance(points, x, F=sub, use_cpp=True)
     face = np.asarray(face, dtype=np.int64)
-    a, b, c = x[sub[face, 0]], x[sub[face, 1]], x[sub[face, 2]]
-    # barycentric coordinates of the closest point (the projection, clamped to the triangle)
-    e1, e2, p = b - a, c - a, points - a
-    d11, d12, d22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
-    p1, p2 = (p * e1).sum(1), (p * e2).sum(1)
-    det = np.maximum(d11 * d22 - d12 * d12, 1e-300)
-    u = np.clip((d22 * p1 - d12 * p2) / det, 0.0, 1.0)
-    w = np.clip((d11 * p2 - d12 * p1) / det, 0.0, 1.0)
-    over = u + w > 1.0
-    u[over], w[over] = u[over] / (u[over] + w[over]), w[over] / (u[over] + w[over])
     cell, k = face // 4, face % 4
     ref = P2_NODES[_SUB[k]]  # (p, 3, 2): the sub-triangle's corners in the cell's reference
-    rs = (1 - u - w)[:, None] * ref[:, 0] + u[:, None] * ref[:, 1] + w[:, None] * ref[:, 2]
+    rs = np.einsum("pj,pjd->pd", np.asarray(bary), ref)
     return np.einsum("pd,pdk->pk", p2_basis(rs[:, 0], rs[:, 1]), x[cells[cell]])
 
 
