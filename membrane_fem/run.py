@@ -610,6 +610,8 @@ class Simulation:
         segment = 0
         if ck is not None:  # step k is solved again; its row and frame are already written
             step, t, dt = int(ck["step"]), float(ck["t"]), float(ck["dt_trial"])
+            if not self.scene["time.tolerance"]:  # fixed steps: a resume may shorten time.dt
+                dt = min(dt, self.dt)
             self.area0, self.solves = float(ck["area0"]), int(ck["solves"])
             self.max_intersections = int(ck["max_intersections"])
             segment = int(ck["segment"]) + 1

@@ -125,6 +125,25 @@ def test_resume_extends_a_finished_run(tmp_path, reference):
     _compare(rows, longer[: len(rows)], 0.0)
 
 
+def test_resume_with_a_shorter_step(tmp_path, reference):
+    """``time.dt`` on a resume: the steps from the checkpoint on are the new nominal step
+    (a time-step study from one state), the rows before it unchanged."""
+    rows, whole = reference
+    import shutil
+
+    out = tmp_path / "half"
+    shutil.copytree(whole, out)
+    r = _cli("run", "--resume", str(out), "--set", "time.t_end=0.05", "--set", "time.dt=0.0005",
+             "--no-progress")
+    assert r.returncode == 0, r.stderr
+    longer = _rows(out / "timeseries.csv")
+    assert len(longer) == len(rows) + 20 and longer[-1]["t"] == pytest.approx(0.05)
+    assert all(row["dt"] == pytest.approx(0.0005) for row in longer[len(rows):])
+    assert np.diff([row["t"] for row in longer[len(rows) - 1:]]) == pytest.approx(0.0005)
+    _compare(rows, longer[: len(rows)], 0.0)
+    assert "dt = 0.0005" in (out / "scene.toml").read_text()
+
+
 def test_resume_switching_on_redistribution_keeps_one_consistent_series(tmp_path, reference):
     """A resume may switch on what only changes the future (redistribution, here): the series
     gains the new column, NaN on the rows before, and every row has every column."""
