@@ -29,6 +29,7 @@ import dataclasses
 import numpy as np
 
 from meshes.check import MeshError, check_closed_oriented
+from membrane_fem.intersect import self_intersections
 
 #: Reference coordinates of the six P2 nodes (basix order: corners, then edges 12, 02, 01).
 P2_NODES = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [0.0, 0.5], [0.5, 0.0]])
@@ -52,6 +53,8 @@ class RemeshResult:
     area_after: float
     volume_before: float
     volume_after: float
+    intersections_before: int = 0  # self-intersecting flat sub-triangle pairs (a sheet through
+    intersections_after: int = 0  # another where contact did not hold them apart)
 
 
 def equilateral_edge(area: float, nverts: int) -> float:
@@ -213,7 +216,9 @@ def remesh(x: np.ndarray, cells: np.ndarray, *, h: float | None = None,
         straightened=int(straight.sum()),
         quality_before=float(_quality(xv, tris).min()),
         quality_after=float(_quality(v_new, f1).min()),
-        area_before=area0, area_after=area1, volume_before=volume0, volume_after=volume1)
+        area_before=area0, area_after=area1, volume_before=volume0, volume_after=volume1,
+        intersections_before=len(self_intersections(x, cells)),
+        intersections_after=len(self_intersections(x_new, cells_new)))
 
 
 def remesh_checkpoint(folder, comm, *, h: float | None = None,

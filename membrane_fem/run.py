@@ -818,11 +818,13 @@ def run_scene(sim: Simulation, out: Path | None, progress: bool = True,
             raise RunFailure(at, float("nan"), f"{max_remeshes} remeshes reached")
         result = remesh_checkpoint(out, comm, h=sim.remesh_h)
         log.info("remesh %d at step %d: %d -> %d vertices (h = %.4g), min quality %.3f -> "
-                 "%.3f, %d straight edge(s), area %+.2e, volume %+.2e (relative)",
+                 "%.3f, %d straight edge(s), area %+.2e, volume %+.2e (relative), "
+                 "self-intersecting pairs %d -> %d",
                  sim.remeshes + 1, at, result.vertices_before, result.vertices_after, result.h,
                  result.quality_before, result.quality_after, result.straightened,
                  result.area_after / result.area_before - 1.0,
-                 result.volume_after / result.volume_before - 1.0)
+                 result.volume_after / result.volume_before - 1.0,
+                 result.intersections_before, result.intersections_after)
         if result.quality_after <= sim.scene["mesh.remesh_quality"]:
             raise RunFailure(at, float("nan"), f"remeshing reached min quality "
                                                f"{result.quality_after:.3g} only, not above "

@@ -36,6 +36,7 @@ def test_remeshed_sphere_is_closed_on_the_surface_and_equilateral():
     assert np.abs(np.linalg.norm(r.x, axis=1) - 1.0).max() < 3e-5
     assert r.quality_before < 0.75 and r.quality_after > 0.85
     assert r.straightened == 0 and not inverted(r.x, r.cells).any()
+    assert r.intersections_before == r.intersections_after == 0
     assert r.area_after == pytest.approx(4 * np.pi, rel=2e-5)
     assert r.volume_after == pytest.approx(4 * np.pi / 3, rel=2e-5)
     assert (r.area_after, r.volume_after) == pytest.approx(area_volume(r.x, r.cells))
