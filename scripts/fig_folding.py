@@ -3,10 +3,12 @@
 For each run folder: the neck radius of every frame (``membrane_fem.analysis.neck_series``, the
 rim detector), the mesh resolution h (mean corner edge), the remeshes (``meta.json``), t_cup
 (the first axisymmetric frame after contact) and t_f (``folding_time`` after t_cup: the neck
-at most h after three narrowing frames), and three folding durations: t_f - t_cup, t_f - t_s
+at most h after three narrowing frames; also at most 1.15 h, its sensitivity to the
+threshold), and three folding durations: t_f - t_cup, t_f - t_s
 (the energy detector) and the neck's closing time t_f - t_0.3, t_0.3 being the last frame
 before t_f with a neck wider than 0.3 R (or none: the start of the final narrowing). Writes a
-figure and a JSON summary with the power-law fits of each against Gamma.
+figure and a JSON summary with the power-law fits of each against Gamma, over all runs and over
+the runs whose last frame is the paper's single-necked shape (``analysis.rim_loops`` = 1).
 
 Usage:
     ./mf python scripts/fig_folding.py RUN [RUN ...] \\
@@ -28,6 +30,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: The neck radius (units R) from which the closing time t_f - t_0.3 is counted.
 CLOSING_FROM = 0.3
+
+#: A looser end of folding, the neck at most this many h (the sensitivity of t_f to its
+#: threshold; a run whose contact gives way at the neck's last frames reaches only this).
+LOOSE = 1.15
 
 
 def closing_start(necks: dict, t_f: float | None, r0: float = CLOSING_FROM) -> float | None:
@@ -52,17 +58,22 @@ def summarise(folder: Path) -> dict:
     t_cup = analysis.cup_time(necks, reg["t_b"])
     after = next((v for v in (t_cup, reg["t_s_end"], reg["t_b"]) if v), None)
     t_f = analysis.folding_time(necks, after=after)
+    t_f_loose = analysis.folding_time(necks, after=after, resolution=LOOSE)
     t_03 = closing_start(necks, t_f)
     meta = json.loads((folder / "meta.json").read_text())
+    with np.load(sorted((folder / "frames").glob("[0-9]*.npz"))[-1]) as d:
+        loops = analysis.rim_loops(d["x"], d["cells"])  # 1: the paper's single-necked shape
     status = json.loads((folder / "status.json").read_text())
     ok = np.isfinite(necks["r_neck"])
     return {
         "folder": str(folder), "gamma": gamma, "t_b": reg["t_b"], "t_s_end": reg["t_s_end"],
-        "t_cup": t_cup, "t_f": t_f, "folding_duration_cup": None if t_f is None or t_cup is None
+        "t_cup": t_cup, "t_f": t_f, f"t_f_{LOOSE:g}h": t_f_loose,
+        "folding_duration_cup": None if t_f is None or t_cup is None
         else t_f - t_cup, "folding_duration_ts": None if t_f is None or not reg["t_s_end"]
         else t_f - reg["t_s_end"], "t_neck_0.3": t_03,
         "neck_closing": None if t_f is None else t_f - t_03,
-        "t_last": float(ts["t"][-1]), "status": status.get("status"),
+        "t_last": float(ts["t"][-1]), "rim_loops_last": loops, "single_neck": loops == 1,
+        "status": status.get("status"),
         "stopped_at_neck": status.get("stopped_at_neck"),
         "r_neck_last": float(necks["r_neck"][ok][-1]) if ok.any() else None,
         "h_last": float(necks["h"][-1]),
@@ -106,7 +117,9 @@ def main() -> None:
         cut = fig.add_subplot(grid[1, k])
         cut.plot(p[near] @ e1, p[near] @ a, ".", ms=2, color=f"C{k}")
         cut.set_aspect("equal")
-        cut.set_title(f"$\\Gamma$ = {r['gamma']:g}, t = {t_last:.3f}", fontsize=8)
+        cut.set_title(f"$\\Gamma$ = {r['gamma']:g}, t = {t_last:.3f}"
+                      + ("" if r["single_neck"] else f" ({r['rim_loops_last']} rim loops)"),
+                      fontsize=8)
         cut.tick_params(labelsize=7)
     for k, r in enumerate(runs):
         c = f"C{k}"
@@ -135,21 +148,25 @@ def main() -> None:
     sys.path.insert(0, str(Path(__file__).parent))
     from sweep import power_law
 
-    fits = {}
-    for key in ("t_f", "folding_duration_cup", "folding_duration_ts", "neck_closing"):
-        pts = sorted((r["gamma"], r[key]) for r in runs if r[key])
-        fits[key] = power_law([p[0] for p in pts], [p[1] for p in pts])
-        if fits[key]:
-            print(f"{key} ~ Gamma^({fits[key]['exponent']:.3f} +- {fits[key]['stderr']:.3f}) "
-                  f"over {fits[key]['points']} Gamma (paper: t_f ~ Gamma^-2/3)")
+    fits: dict[str, dict] = {"all": {}, "single_neck": {}}
+    for which, chosen in (("all", runs), ("single_neck", [r for r in runs if r["single_neck"]])):
+        for key in ("t_f", f"t_f_{LOOSE:g}h", "folding_duration_cup", "folding_duration_ts",
+                    "neck_closing"):
+            pts = sorted((r["gamma"], r[key]) for r in chosen if r[key])
+            fit = fits[which][key] = power_law([p[0] for p in pts], [p[1] for p in pts])
+            if fit:
+                print(f"{which}: {key} ~ Gamma^({fit['exponent']:.3f} +- {fit['stderr']:.3f}) "
+                      f"over {fit['points']} Gamma (paper: t_f ~ Gamma^-2/3)")
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps({"fits": fits, "paper": -2 / 3, "runs": runs}, indent=1)
                          + "\n")
     for r in runs:
-        print(f"Gamma = {r['gamma']:g}: t_b {r['t_b']}, t_cup {r['t_cup']}, t_f {r['t_f']}, "
+        print(f"Gamma = {r['gamma']:g}: t_b {r['t_b']}, t_cup {r['t_cup']}, t_f {r['t_f']} "
+              f"({LOOSE:g} h: {r[f't_f_{LOOSE:g}h']}), "
               f"t_f - t_cup {r['folding_duration_cup']}, t_f - t_s {r['folding_duration_ts']}, "
               f"closing {r['neck_closing']}, last neck {r['r_neck_last']} "
-              f"(h {r['h_last']:.4f}) at t {r['t_last']:.4f}, {len(r['remeshes'])} remesh(es)")
+              f"(h {r['h_last']:.4f}) at t {r['t_last']:.4f}, {len(r['remeshes'])} remesh(es), "
+              f"{r['rim_loops_last']} rim loop(s) in the last frame")
 
 
 if __name__ == "__main__":

@@ -223,6 +223,20 @@ def test_neck_at_the_rim_of_a_meshed_stomatocyte(rn):
     assert analysis.neck_radius(x, tris[:, ::-1])["r_neck"] == pytest.approx(out["r_neck"])
 
 
+def test_rim_loops_tell_one_invagination_from_two():
+    """One loop for the stomatocyte (in either orientation), none for a sphere, and more than one
+    for a capsule invaginated from both ends (inner sheets that do not enclose the centroid)."""
+    x, tris = _revolve_mesh(_stomatocyte(0.08, rt=0.12, zc=0.5, zi=0.1, m=40, m_neck=10))
+    assert analysis.rim_loops(x, tris) == analysis.rim_loops(x, tris[:, ::-1]) == 1
+    t = np.linspace(0, np.pi, 40)
+    assert analysis.rim_loops(*_revolve_mesh(np.column_stack([np.sin(t), np.cos(t)]))) == 0
+    half = _stomatocyte(0.08, rt=0.12, zc=0.5, zi=0.1, m=40, m_neck=10)[::-1]
+    half = half[half[:, 1] >= 0]  # inner pole, inner sphere, neck, outer sheet to the equator
+    top = half + [0.0, 0.7]
+    capsule = np.vstack([top, (top * [1.0, -1.0])[::-1]])
+    assert analysis.rim_loops(*_revolve_mesh(capsule)) >= 2
+
+
 def test_no_neck_on_a_meshed_sphere_and_the_rim_of_an_open_cup():
     t = np.linspace(0, np.pi, 40)
     x, tris = _revolve_mesh(np.column_stack([np.sin(t), np.cos(t)]))
