@@ -9,8 +9,9 @@ over those choices next to the default fit's standard error. The shape detector'
 duration t_cup - t_b (the first axisymmetric frame after contact, membrane_fem.analysis.cup_time)
 is drawn where a run reached the cup. The paper's laws (t_b ~ Gamma^-2,
 t_s ~ Gamma^-1.48) are drawn through the geometric mean of our points, for the slope only.
-``--tf`` (``scripts/fig_folding.py``'s JSON) adds the folding runs that reached t_f: the
-duration t_f - t_cup and the paper's t_f ~ Gamma^-2/3 through their geometric mean.
+``--tf`` (``scripts/fig_folding.py``'s JSON) adds the single-necked folding runs that reached
+t_f: the end time t_f, the duration t_f - t_cup, and the paper's t_f ~ Gamma^-2/3 through the
+geometric mean of each.
 
 Usage:
     ./mf python scripts/fig_timescales.py \\
@@ -68,11 +69,17 @@ def main() -> None:
         tf = json.loads(args.tf.read_text())
         summary["folding_duration"] = {
             "source": str(args.tf.relative_to(ROOT)) if args.tf.is_relative_to(ROOT)
-            else str(args.tf), "fit": tf["fits"]["folding_duration_cup"],
+            else str(args.tf), "fit": tf["fits"]["single_neck"]["folding_duration_cup"],
             "paper": PAPER["folding_duration"],
             "points": {r["gamma"]: r["folding_duration_cup"] for r in tf["runs"]
-                       if r.get("folding_duration_cup")},
+                       if r.get("folding_duration_cup") and r["single_neck"]},
+            "not_single_necked": [r["gamma"] for r in tf["runs"] if not r["single_neck"]],
             "not_reached": [r["gamma"] for r in tf["runs"] if not r.get("t_f")]}
+        summary["folding_end"] = {  # t_f itself, the end time (the neck at the resolution)
+            "source": summary["folding_duration"]["source"],
+            "fit": tf["fits"]["single_neck"]["t_f"], "paper": PAPER["folding_duration"],
+            "points": {r["gamma"]: r["t_f"] for r in tf["runs"]
+                       if r.get("t_f") and r["single_neck"]}}
     args.json.write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=1))
 
@@ -84,7 +91,8 @@ def main() -> None:
     fig, ax = plt.subplots(figsize=(6.8, 3.8))
     for key, marker, label in (("t_b", "o", "$t_b$"), ("smoothing_duration", "s", "$t_s$"),
                                ("cup_duration", "D", "$t_s$ (cup)"),
-                               ("folding_duration", "^", "$t_f$ ($-t_{cup}$)")):
+                               ("folding_duration", "^", "$t_f$ ($-t_{cup}$)"),
+                               ("folding_end", "v", "$t_f$ (end time)")):
         s = summary.get(key)
         if s is None:
             continue
