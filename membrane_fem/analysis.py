@@ -120,17 +120,17 @@ def moment_spread(x: np.ndarray) -> float:
     return float(abs(o[0] - o[1]) / o.mean())
 
 
-def _facing_loops(x: np.ndarray, cells: np.ndarray) -> list[np.ndarray]:
+def _facing_loops(x: np.ndarray, cells: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     """The loops of edges between corner triangles that face away from the centroid c
     (n . (x_f - c) > 0) and triangles that face it, largest first: each an (k, 2) array of
-    vertex pairs (a connected set of such edges)."""
+    vertex pairs (a connected set of such edges); and c."""
     tri = np.asarray(cells)[:, :3]
     a, b, c3 = x[tri[:, 0]], x[tri[:, 1]], x[tri[:, 2]]
     n = np.cross(b - a, c3 - a)
     c = x[np.unique(tri)].mean(axis=0)
     side = np.einsum("ij,ij->i", n, (a + b + c3) / 3.0 - c) > 0
     if side.all() or not side.any():
-        return []
+        return [], c
     edges = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
     face = np.tile(np.arange(len(tri)), 3)
     order = np.lexsort((edges[:, 1], edges[:, 0]))
@@ -139,7 +139,7 @@ def _facing_loops(x: np.ndarray, cells: np.ndarray) -> list[np.ndarray]:
     k = np.flatnonzero(pair)
     cut = e[k][side[f[k]] != side[f[k + 1]]]
     if len(cut) == 0:
-        return []
+        return [], c
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -148,7 +148,7 @@ def _facing_loops(x: np.ndarray, cells: np.ndarray) -> list[np.ndarray]:
     _, label = connected_components(g, directed=False)
     comp = label[cut[:, 0]]
     sizes = np.bincount(comp)
-    return [cut[comp == j] for j in np.argsort(-sizes, kind="stable") if sizes[j] > 0]
+    return [cut[comp == j] for j in np.argsort(-sizes, kind="stable") if sizes[j] > 0], c
 
 
 def rim_loops(x: np.ndarray, cells: np.ndarray, *, min_edges: int = 6) -> int:
@@ -158,7 +158,7 @@ def rim_loops(x: np.ndarray, cells: np.ndarray, *, min_edges: int = 6) -> int:
     at its mouth; a sphere has none. Two invaginations from opposite sides, whose inner sheets
     do not enclose the centroid, have more (measured on 800 vertices: 2 at Gamma = 0.875, 1.25
     and 2, 3 at 1.5 and 3), and the neck of :func:`neck_radius` is then not the paper's."""
-    return sum(len(loop) >= min_edges for loop in _facing_loops(x, cells))
+    return sum(len(loop) >= min_edges for loop in _facing_loops(x, cells)[0])
 
 
 def rim(x: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
@@ -171,11 +171,10 @@ def rim(x: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray, float
     open end) and its mean radius about that axis; None if no face faces c, or the loop is not
     near-planar (smallest/largest singular value of its points above 0.35: a wrinkle, not a rim).
     """
-    loops = _facing_loops(x, cells)
+    loops, c = _facing_loops(x, cells)
     if not loops or len(loops[0]) < 3:
         return None
     loop = loops[0]
-    c = x[np.unique(np.asarray(cells)[:, :3])].mean(axis=0)
     pts = 0.5 * (x[loop[:, 0]] + x[loop[:, 1]])
     centre = pts.mean(axis=0)
     _, sv, vt = np.linalg.svd(pts - centre, full_matrices=False)

@@ -92,8 +92,8 @@ def main(argv: list[str] | None = None) -> int:
 
 #: Keys a resume may change: extending the run, how its mesh is kept and how its steps are
 #: chosen from now on (stops, remeshing, redistribution, the error control's tolerance; 0: the
-#: nominal step under the move limit; the nominal step itself); nothing that alters its past. meta.json records each
-#: resume.
+#: nominal step under the move limit; the nominal step itself); nothing that alters its past.
+#: meta.json records each resume.
 RESUMABLE = ("time.t_end", "time.max_steps", "time.stop_at_neck", "time.tolerance", "time.dt",
              "mesh.remesh_quality", "mesh.remesh_edge", "mesh.redistribute",
              "mesh.redistribute_strength")
