@@ -95,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
 #: nominal step under the move limit; the nominal step itself); nothing that alters its past.
 #: meta.json records each resume.
 RESUMABLE = ("time.t_end", "time.max_steps", "time.stop_at_neck", "time.tolerance", "time.dt",
+             "time.dt_min",
              "mesh.remesh_quality", "mesh.remesh_edge", "mesh.redistribute",
              "mesh.redistribute_strength")
 

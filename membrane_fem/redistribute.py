@@ -157,14 +157,19 @@ class TangentialRedistribution:
         out[~moved] = x[~moved]
         return out
 
-    def apply(self) -> RedistributionResult:
-        """One redistribution pass on the current geometry (in place)."""
+    def apply(self, fraction: float = 1.0) -> RedistributionResult:
+        """One redistribution pass on the current geometry (in place).
+
+        Args:
+            fraction: Scales ``omega`` for this pass (in (0, 1]; the run's error-controlled
+                steps pass the step's share of a nominal step, :meth:`Simulation.redistribute`).
+        """
         x = self.mesh.geometry.x
         n = self.normals()
         d = self.vertex_targets() - x
         d -= np.sum(d * n, axis=1, keepdims=True) * n
         d[~self.is_vertex] = 0.0
-        d *= self.omega
+        d *= self.omega * fraction
         # edge nodes: to the middle of the chord of their moved end vertices
         xv = x + d
         mids = 0.5 * (xv[self.dofmap[:, _EDGE_ENDS[:, 0]]] + xv[self.dofmap[:, _EDGE_ENDS[:, 1]]])

@@ -500,14 +500,32 @@ class Simulation:
         self.mesh.geometry.x[:] = x_prev
         return ninv
 
-    def redistribute(self) -> None:
-        """Step 6: one tangential redistribution pass (kept only if no element inverts)."""
+    def redistribute(self, dt: float, x_step: np.ndarray) -> None:
+        """Step 6: one tangential redistribution pass (kept only if no element inverts).
+
+        With fixed steps a pass applies ``mesh.redistribute_strength`` (omega) of its
+        correction: a step is nominal, or shortened by the move limit to a node displacement
+        near ``time.max_move``. With ``time.tolerance`` a step can be far shorter than both
+        (dt ~ 1e-6 where the error estimate resolves a stiff transient), and omega per step
+        would then be a fast mesh motion of its own: each pass re-interpolates the surface,
+        the mesh-scale roughness it leaves relaxes stiffly, the estimate keeps dt short, and
+        the loop held dt near 2e-6 for hundreds of steps (docs/robustness.md). So there the
+        fraction is omega * min(1, max(dt / time.dt, move / time.max_move)), move the step's
+        largest node displacement (``x_step``: the nodes before the step): the mesh is
+        corrected per unit of the flow's shear, as the fixed steps do.
+        """
         self.redistribution_move = 0.0
         if self.redistribution is None:
             return
         tick = time.perf_counter()
         x_prev = self.mesh.geometry.x.copy()
-        res = self.redistribution.apply()
+        fraction = 1.0
+        if self.scene["time.tolerance"]:
+            n = self.mesh.geometry.index_map().size_local
+            local = float(np.max(np.linalg.norm(x_prev[:n] - x_step[:n], axis=1), initial=0.0))
+            move = self.comm.allreduce(local, op=MPI.MAX)
+            fraction = min(1.0, max(dt / self.dt, move / self.scene["time.max_move"]))
+        res = self.redistribution.apply(fraction=fraction)
         # this happens in tight folds (docs/robustness.md: Gamma = 1, 800 vertices, t > 0.47)
         if self.inversion.count():
             self.mesh.geometry.x[:] = x_prev
@@ -718,7 +736,7 @@ class Simulation:
                     raise RunFailure(step + 1, t + dt,
                                      f"{ninv} inverted element(s) after the update; try a "
                                      "smaller time.dt or a finer mesh", mesh_failure=True)
-                self.redistribute()
+                self.redistribute(dt, x_prev)
                 step += 1
                 # t^n = n dt exactly while the nominal step is used (no round-off drift)
                 t = step * self.dt if dt == self.dt and t == (step - 1) * self.dt else t + dt

@@ -13,13 +13,21 @@ Contact is linearly implicit (``contact.implicit``): with the explicit penalty t
 chatters after first contact (the step grows to 5e-4 and the next row's contact power jumps to
 ~4e4), and those rows alone put the closure at 61% for eps = 0.1 (measured).
 
+``--fixed-dts`` adds runs at fixed steps (``time.tolerance = 0`` and ``time.adaptive = false``:
+no move limiter either, every step is the given dt) to ``--out``/fixed_<dt>, and compares the two
+at equal accuracy (the performance issue's question): over the fixed runs it fits
+closure ~ dt^q and, for each tolerance, gives the fixed dt with the same closure, the steps that
+dt takes to ``--t-end`` (and to ``--steps-to`` T: t/dt is exact for fixed steps, and a longer run's
+closure can only be larger, so this is a lower bound), and the ratio to the controller's steps.
+
 Runs go to ``--out``/tol_<eps> (a finished run is reused); the numbers to
 docs/benchmarks/bench_budget.json, the residual over time to docs/figures/budget_closure.png.
 
 Usage:
     ./mf python scripts/bench_budget.py [--tolerances 0.1,0.05,0.025] [--vertices 412]
         [--t-end 0.06] [--out results/budget_412i]
-Needs one core for about 20 minutes (412 vertices).
+        [--fixed-dts 3e-4,1.5e-4,7.5e-5,3.75e-5] [--steps-to T]
+Needs one core for about 20 minutes (412 vertices), and as long again for the fixed steps.
 """
 
 from __future__ import annotations
@@ -38,7 +46,10 @@ from membrane_fem import analysis
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run(eps: float, folder: Path, vertices: int, t_end: float, extra: list[str]) -> None:
+def run(eps: float, folder: Path, vertices: int, t_end: float, extra: list[str],
+        fixed_dt: float | None = None) -> None:
+    """One collapse run: error-controlled with tolerance ``eps``, or at the fixed step
+    ``fixed_dt`` (no error control, no move limiter)."""
     status = folder / "status.json"
     if status.exists() and json.loads(status.read_text()).get("status") == "finished":
         return
@@ -46,14 +57,33 @@ def run(eps: float, folder: Path, vertices: int, t_end: float, extra: list[str])
     cmd = [str(exe), "run", "collapse", "--out", str(folder), "--overwrite", "--no-progress",
            "--set", f"mesh.vertices={vertices}", "--set", "contact.cutoff=0",
            "--set", "contact.implicit=true", "--set", "solver.lagged_lu=true",
-           "--set", "time.scheme=extrapolated", "--set", f"time.tolerance={eps}",
-           "--set", f"time.t_end={t_end}", "--set", "output.every=20"]
+           "--set", "time.scheme=extrapolated", "--set", f"time.t_end={t_end}",
+           "--set", "output.every=20"]
+    if fixed_dt is None:
+        cmd += ["--set", f"time.tolerance={eps}"]
+    else:
+        cmd += ["--set", f"time.dt={fixed_dt}", "--set", "time.adaptive=false"]
     for s in extra:
         cmd += ["--set", s]
     print(" ".join(cmd), flush=True)
     r = subprocess.run(cmd, env=dict(os.environ, PYTHONWARNINGS="ignore"))
     if r.returncode:
-        raise SystemExit(f"run for tolerance {eps} failed ({folder})")
+        raise SystemExit(f"run failed ({folder})")
+
+
+def measure(folder: Path) -> dict:
+    """Closure, median, t_b, steps and the end state of one finished run."""
+    ts = analysis.read_timeseries(folder)
+    st = json.loads((folder / "status.json").read_text())
+    res, D = np.abs(ts["residual"]), np.abs(ts["D"])
+    k = int(np.argmax(res))
+    return {"folder": str(folder), "steps": int(len(ts["t"]) - 1),
+            "steps_rejected": st.get("steps_rejected"), "wall_seconds": st.get("wall_seconds"),
+            "t_b": analysis.buckling_time(ts), "max_D": float(D.max()),
+            "closure": float(res.max() / D.max()), "t_of_max_residual": float(ts["t"][k]),
+            "dt_at_max_residual": float(ts["dt"][k]),
+            "median_abs_residual_over_D": float(np.median(res / D)),
+            "t_end": float(ts["t"][-1]), "E_b_end": float(ts["E_b"][-1])}
 
 
 def main() -> int:
@@ -66,23 +96,16 @@ def main() -> int:
     ap.add_argument("--set", action="append", default=[], help="more scene keys for every run")
     ap.add_argument("--json", type=Path, default=ROOT / "docs" / "benchmarks" / "bench_budget.json")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "budget_closure.png")
+    ap.add_argument("--fixed-dts", default="", help="also fixed steps (comma list), no limiter")
+    ap.add_argument("--steps-to", type=float, default=None,
+                    help="also count the fixed steps to this time (default: --t-end)")
     args = ap.parse_args()
     tols = sorted((float(e) for e in args.tolerances.split(",")), reverse=True)
     entries = []
     for eps in tols:
         folder = args.out / f"tol_{eps:g}"
         run(eps, folder, args.vertices, args.t_end, args.set)
-        ts = analysis.read_timeseries(folder)
-        st = json.loads((folder / "status.json").read_text())
-        res, D = np.abs(ts["residual"]), np.abs(ts["D"])
-        k = int(np.argmax(res))
-        entries.append({
-            "tolerance": eps, "folder": str(folder), "steps": int(len(ts["t"]) - 1),
-            "steps_rejected": st.get("steps_rejected"), "wall_seconds": st.get("wall_seconds"),
-            "t_b": analysis.buckling_time(ts), "max_D": float(D.max()),
-            "closure": float(res.max() / D.max()), "t_of_max_residual": float(ts["t"][k]),
-            "dt_at_max_residual": float(ts["dt"][k]),
-            "median_abs_residual_over_D": float(np.median(res / D))})
+        entries.append({"tolerance": eps, **measure(folder)})
         e = entries[-1]
         print(f"eps = {eps:g}: {e['steps']} steps, closure {100 * e['closure']:.2f}% "
               f"(at t = {e['t_of_max_residual']:.4g}, dt = {e['dt_at_max_residual']:.2g}), "
@@ -96,6 +119,35 @@ def main() -> int:
         out["fit"] = {"over": [e["tolerance"] for e in fit], "exponent": float(p),
                       "tolerance_for_1_percent": float(np.exp((np.log(0.01) - c) / p))}
         print(f"closure ~ eps^{p:.2f}; 1% needs eps = {out['fit']['tolerance_for_1_percent']:.3g}")
+    fixed = []
+    for dt in sorted((float(d) for d in args.fixed_dts.split(",") if d), reverse=True):
+        folder = args.out / f"fixed_{dt:g}"
+        run(0.0, folder, args.vertices, args.t_end, args.set, fixed_dt=dt)
+        fixed.append({"dt": dt, **measure(folder)})
+        e = fixed[-1]
+        print(f"fixed dt = {dt:g}: {e['steps']} steps, closure {100 * e['closure']:.2f}% "
+              f"(at t = {e['t_of_max_residual']:.4g}), t_b {e['t_b']}", flush=True)
+    if fixed:
+        out["fixed"] = fixed
+    if len(fixed) >= 2:  # equal closure: the fixed dt that the fit over the fixed runs needs
+        q, cq = np.polyfit(np.log([e["dt"] for e in fixed]),
+                           np.log([e["closure"] for e in fixed]), 1)
+        t_to = args.steps_to or args.t_end
+        ref = fixed[-1]  # the finest fixed run: the reference for t_b and E_b
+        equal = []
+        for e in entries:
+            dt_eq = float(np.exp((np.log(e["closure"]) - cq) / q))
+            equal.append({
+                "tolerance": e["tolerance"], "closure": e["closure"], "fixed_dt": dt_eq,
+                "fixed_steps": args.t_end / dt_eq, "controlled_steps": e["steps"],
+                "ratio": args.t_end / dt_eq / e["steps"],
+                "fixed_steps_to": t_to / dt_eq,
+                "t_b_vs_finest_fixed": e["t_b"] / ref["t_b"] - 1.0 if e["t_b"] else None,
+                "E_b_end_vs_finest_fixed": e["E_b_end"] / ref["E_b_end"] - 1.0})
+            print(f"eps = {e['tolerance']:g}: closure {100 * e['closure']:.2f}% needs fixed "
+                  f"dt = {dt_eq:.3g}, {equal[-1]['fixed_steps']:.0f} steps against "
+                  f"{e['steps']} ({equal[-1]['ratio']:.2f}x)", flush=True)
+        out["equal_closure"] = {"fit_exponent": float(q), "steps_to": t_to, "runs": equal}
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(out, indent=2) + "\n")
 
@@ -103,8 +155,22 @@ def main() -> int:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
-    fig, ax = plt.subplots(figsize=(6, 3.6))
+    if fixed:
+        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 3.6))
+        for runs, key, lab, mk in ((entries, "tolerance", r"$\epsilon$", "o-"),
+                                   (fixed, "dt", r"fixed $\Delta t$", "s--")):
+            ax2.loglog([e["steps"] for e in runs], [e["closure"] for e in runs], mk,
+                       label=f"{lab} = " + ", ".join(f"{e[key]:g}" for e in runs))
+        ax2.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax2.axhline(0.01, color="k", lw=0.8, ls="--")
+        ax2.set_xlabel(f"steps to t = {args.t_end:g}")
+        ax2.set_ylabel(r"max |residual| / max $D$")
+        ax2.set_title("error control against fixed steps (no move limiter)", fontsize=9)
+        ax2.legend(fontsize=7)
+    else:
+        fig, ax = plt.subplots(figsize=(6, 3.6))
     for e in entries:
         ts = analysis.read_timeseries(Path(e["folder"]))
         ax.semilogy(ts["t"], np.abs(ts["residual"]) / e["max_D"], lw=1,

@@ -134,14 +134,17 @@ def test_resume_with_a_shorter_step(tmp_path, reference):
     out = tmp_path / "half"
     shutil.copytree(whole, out)
     r = _cli("run", "--resume", str(out), "--set", "time.t_end=0.05", "--set", "time.dt=0.0005",
-             "--no-progress")
+             "--set", "time.dt_min=1e-9", "--no-progress")
     assert r.returncode == 0, r.stderr
     longer = _rows(out / "timeseries.csv")
     assert len(longer) == len(rows) + 20 and longer[-1]["t"] == pytest.approx(0.05)
     assert all(row["dt"] == pytest.approx(0.0005) for row in longer[len(rows):])
     assert np.diff([row["t"] for row in longer[len(rows) - 1:]]) == pytest.approx(0.0005)
     _compare(rows, longer[: len(rows)], 0.0)
-    assert "dt = 0.0005" in (out / "scene.toml").read_text()
+    import tomllib
+
+    stored = tomllib.loads((out / "scene.toml").read_text())["time"]
+    assert stored["dt"] == 0.0005 and stored["dt_min"] == 1e-9
 
 
 def test_resume_switching_on_redistribution_keeps_one_consistent_series(tmp_path, reference):
