@@ -46,10 +46,10 @@ from membrane_fem import analysis
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run(eps: float, folder: Path, vertices: int, t_end: float, extra: list[str],
-        fixed_dt: float | None = None) -> None:
-    """One collapse run: error-controlled with tolerance ``eps``, or at the fixed step
-    ``fixed_dt`` (no error control, no move limiter)."""
+def run(folder: Path, vertices: int, t_end: float, extra: list[str], *,
+        tolerance: float | None = None, fixed_dt: float | None = None) -> None:
+    """One collapse run: error-controlled with ``tolerance``, or at the fixed step ``fixed_dt``
+    (no error control, no move limiter)."""
     status = folder / "status.json"
     if status.exists() and json.loads(status.read_text()).get("status") == "finished":
         return
@@ -60,7 +60,7 @@ def run(eps: float, folder: Path, vertices: int, t_end: float, extra: list[str],
            "--set", "time.scheme=extrapolated", "--set", f"time.t_end={t_end}",
            "--set", "output.every=20"]
     if fixed_dt is None:
-        cmd += ["--set", f"time.tolerance={eps}"]
+        cmd += ["--set", f"time.tolerance={tolerance}"]
     else:
         cmd += ["--set", f"time.dt={fixed_dt}", "--set", "time.adaptive=false"]
     for s in extra:
@@ -104,7 +104,7 @@ def main() -> int:
     entries = []
     for eps in tols:
         folder = args.out / f"tol_{eps:g}"
-        run(eps, folder, args.vertices, args.t_end, args.set)
+        run(folder, args.vertices, args.t_end, args.set, tolerance=eps)
         entries.append({"tolerance": eps, **measure(folder)})
         e = entries[-1]
         print(f"eps = {eps:g}: {e['steps']} steps, closure {100 * e['closure']:.2f}% "
@@ -122,7 +122,7 @@ def main() -> int:
     fixed = []
     for dt in sorted((float(d) for d in args.fixed_dts.split(",") if d), reverse=True):
         folder = args.out / f"fixed_{dt:g}"
-        run(0.0, folder, args.vertices, args.t_end, args.set, fixed_dt=dt)
+        run(folder, args.vertices, args.t_end, args.set, fixed_dt=dt)
         fixed.append({"dt": dt, **measure(folder)})
         e = fixed[-1]
         print(f"fixed dt = {dt:g}: {e['steps']} steps, closure {100 * e['closure']:.2f}% "
