@@ -14,7 +14,8 @@ Definitions (docs/analysis.md):
   since t_b at which the shape is an axisymmetric cup, i.e. the two principal moments
   perpendicular to the symmetry axis differ by at most ``CUP_SPREAD`` (2%) of their mean (the
   paper: "at the end of the smoothing stage, the membrane approaches an axisymmetric cup").
-- the power budget's closure: max |residual| / max D over the run.
+- the power budget's closure: max |residual| / max D over the run; its integral form (the
+  energies' changes against their integrated rates) in :func:`budget_integral`.
 
 Units: time in t_c, energies in kappa_b, powers in kappa_b / t_c.
 """
@@ -84,6 +85,50 @@ def smoothing_end(ts: dict[str, np.ndarray], *, fraction: float = 0.05,
 def budget_closure(ts: dict[str, np.ndarray]) -> float:
     """max |D + dE_b + dE_p + dE_c - area_power| / max D over the run."""
     return float(np.abs(ts["residual"]).max() / np.abs(ts["D"]).max())
+
+
+def budget_integral(ts: dict[str, np.ndarray], t0: float | None = None,
+                    t1: float | None = None) -> dict[str, float]:
+    """The power budget in integral form over the rows with t0 <= t <= t1 (default: all).
+
+    The residual of :func:`budget_closure` checks the powers of each row at its own shape. This
+    checks the energies themselves: for each of E_b, E_p, E_c the change between the first and
+    the last row minus the trapezoidal integral of its rate (``jump_b``, ``jump_p``,
+    ``jump_c``). A change that no power accounts for comes from what happens between the rows:
+    the contact model changing (a pair crossing r_c, a face changing its subdivision level), a
+    redistribution or remeshing pass, or the time error of the integral (O(dt^2) for a
+    second-order scheme). ``unaccounted`` = dF + int D dt - int area_power dt, the energy the
+    run gained beyond the dissipation (0 for an exact balance), and ``unaccounted_fraction``
+    that over int D dt.
+    """
+    t = ts["t"]
+    sel = np.ones(len(t), dtype=bool)
+    if t0 is not None:
+        sel &= t >= t0 - 1e-12
+    if t1 is not None:
+        sel &= t <= t1 + 1e-12
+    if sel.sum() < 2:
+        raise ValueError(f"fewer than two rows in [{t0}, {t1}]")
+
+    def integral(y: np.ndarray) -> float:
+        y = y[sel]
+        return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t[sel])))
+
+    out: dict[str, float] = {"t0": float(t[sel][0]), "t1": float(t[sel][-1]),
+                             "rows": int(sel.sum())}
+    df = 0.0
+    for k in ("b", "p", "c"):
+        e = ts[f"E_{k}"][sel]
+        change = float(e[-1] - e[0])
+        df += change
+        out[f"change_{k}"] = change
+        out[f"jump_{k}"] = change - integral(ts[f"dE_{k}"])
+    out["int_D"] = integral(ts["D"])
+    out["int_area_power"] = integral(ts["area_power"])
+    out["change_F"] = df
+    out["unaccounted"] = df + out["int_D"] - out["int_area_power"]
+    out["unaccounted_fraction"] = out["unaccounted"] / out["int_D"] if out["int_D"] else 0.0
+    return out
 
 
 def regimes(ts: dict[str, np.ndarray], **smoothing) -> dict[str, float | None]:

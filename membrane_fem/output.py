@@ -142,7 +142,7 @@ class RunOutput:
         self.meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
         self.meta.setdefault("resumed", []).append({
             "step": int(resume["step"]), "t": float(resume["t"]), "ranks": self.comm.size,
-            "command": " ".join(sys.argv),
+            "command": " ".join(sys.argv), "git": git_hash(),  # the code may differ
             "time": datetime.datetime.now().isoformat(timespec="seconds")})
         self._write_json("meta.json", self.meta)
         self.status("running", resumed_at_step=int(resume["step"]))

@@ -157,12 +157,19 @@ class TangentialRedistribution:
         out[~moved] = x[~moved]
         return out
 
+    def _to_midpoints(self, xv: np.ndarray) -> np.ndarray:
+        """Each edge node at the mean over its cells of its edge's chord midpoint in ``xv``."""
+        mids = 0.5 * (xv[self.dofmap[:, _EDGE_ENDS[:, 0]]] + xv[self.dofmap[:, _EDGE_ENDS[:, 1]]])
+        return self._accumulate(self.dofmap[:, 3:], mids)[0]
+
     def apply(self, fraction: float = 1.0) -> RedistributionResult:
         """One redistribution pass on the current geometry (in place).
 
         Args:
-            fraction: Scales ``omega`` for this pass (in (0, 1]; the run's error-controlled
-                steps pass the step's share of a nominal step, :meth:`Simulation.redistribute`).
+            fraction: Scales the whole pass, the vertex correction ``omega * d`` and the edge
+                nodes' way back to their chord midpoints (in (0, 1]; the run's
+                error-controlled steps pass the step's node displacement over
+                ``time.max_move``, :meth:`Simulation.redistribute`).
         """
         x = self.mesh.geometry.x
         n = self.normals()
@@ -170,11 +177,12 @@ class TangentialRedistribution:
         d -= np.sum(d * n, axis=1, keepdims=True) * n
         d[~self.is_vertex] = 0.0
         d *= self.omega * fraction
-        # edge nodes: to the middle of the chord of their moved end vertices
-        xv = x + d
-        mids = 0.5 * (xv[self.dofmap[:, _EDGE_ENDS[:, 0]]] + xv[self.dofmap[:, _EDGE_ENDS[:, 1]]])
-        c, _ = self._accumulate(self.dofmap[:, 3:], mids)
-        e = c - x
+        # edge nodes: to the middle of the chord of their moved end vertices; a partial pass
+        # (fraction < 1) follows the ends' moves but takes only that fraction of the node's own
+        # way back from its offset to the chord midpoint
+        e = self._to_midpoints(x + d) - x
+        if fraction < 1.0:
+            e -= (1.0 - fraction) * (self._to_midpoints(x) - x)
         e -= np.sum(e * n, axis=1, keepdims=True) * n
         e[self.is_vertex] = 0.0
         x_new = self._on_old_surface(d + e)

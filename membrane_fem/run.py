@@ -510,9 +510,14 @@ class Simulation:
         would then be a fast mesh motion of its own: each pass re-interpolates the surface,
         the mesh-scale roughness it leaves relaxes stiffly, the estimate keeps dt short, and
         the loop held dt near 2e-6 for hundreds of steps (docs/robustness.md). So there the
-        fraction is omega * min(1, max(dt / time.dt, move / time.max_move)), move the step's
-        largest node displacement (``x_step``: the nodes before the step): the mesh is
-        corrected per unit of the flow's shear, as the fixed steps do.
+        pass is scaled by min(1, move / time.max_move), move the step's largest node
+        displacement (``x_step``: the nodes before the step): the mesh is corrected per unit
+        of the flow's displacement, which is what distorts it. The whole pass is scaled, the
+        edge nodes' snap to their chord midpoints too. A first version scaled by
+        max(dt / time.dt, move / time.max_move) and the vertex part only; in slow contact
+        (Gamma = 1, t > 0.41, max|v| ~ 1) it moved the nodes every step as far as the flow
+        did, injected bending energy (28% of int D dt) and held dt near 5e-5
+        (docs/robustness.md).
         """
         self.redistribution_move = 0.0
         if self.redistribution is None:
@@ -524,7 +529,7 @@ class Simulation:
             n = self.mesh.geometry.index_map().size_local
             local = float(np.max(np.linalg.norm(x_prev[:n] - x_step[:n], axis=1), initial=0.0))
             move = self.comm.allreduce(local, op=MPI.MAX)
-            fraction = min(1.0, max(dt / self.dt, move / self.scene["time.max_move"]))
+            fraction = min(1.0, move / self.scene["time.max_move"])
         res = self.redistribution.apply(fraction=fraction)
         # this happens in tight folds (docs/robustness.md: Gamma = 1, 800 vertices, t > 0.47)
         if self.inversion.count():

@@ -31,6 +31,24 @@ def test_detectors_recover_known_times():
     assert r["smoothing_duration"] == pytest.approx(0.16, abs=6 * dt)
 
 
+def test_budget_integral_finds_an_energy_jump_no_power_accounts_for():
+    t = np.linspace(0.0, 1.0, 401)
+    # E_b, E_p, E_c with their rates, and D closing the balance exactly
+    ts = {"t": t, "E_b": np.cos(3 * t), "dE_b": -3 * np.sin(3 * t), "E_p": -t ** 2,
+          "dE_p": -2 * t, "E_c": np.exp(t), "dE_c": np.exp(t), "area_power": 0.1 + 0 * t}
+    ts["D"] = -(ts["dE_b"] + ts["dE_p"] + ts["dE_c"]) + ts["area_power"]
+    b = analysis.budget_integral(ts)
+    assert b["rows"] == 401 and abs(b["unaccounted"]) < 1e-4 * b["int_D"], b
+    assert max(abs(b[f"jump_{k}"]) for k in "bpc") < 1e-4, b
+    ts["E_c"] = ts["E_c"] + 0.25 * (t > 0.5)  # e.g. contact pairs entering r_c between rows
+    b = analysis.budget_integral(ts)
+    assert b["jump_c"] == pytest.approx(0.25, abs=1e-4) and abs(b["jump_b"]) < 1e-4
+    assert b["unaccounted"] == pytest.approx(0.25, abs=1e-4)
+    assert analysis.budget_integral(ts, t0=0.0, t1=0.4)["jump_c"] == pytest.approx(0, abs=1e-5)
+    with pytest.raises(ValueError, match="fewer than two rows"):
+        analysis.budget_integral(ts, t0=2.0)
+
+
 def test_smoothing_not_reached_and_no_contact():
     ts = _series(ts=0.6)  # the run ends while E_b still falls fast
     assert analysis.smoothing_end(ts) is None

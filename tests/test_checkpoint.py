@@ -145,6 +145,11 @@ def test_resume_with_a_shorter_step(tmp_path, reference):
 
     stored = tomllib.loads((out / "scene.toml").read_text())["time"]
     assert stored["dt"] == 0.0005 and stored["dt_min"] == 1e-9
+    # each resume records its command and the code it ran (which may differ from the start's)
+    import json
+
+    resumed = json.loads((out / "meta.json").read_text())["resumed"][-1]
+    assert "time.dt_min=1e-9" in resumed["command"] and resumed["git"]
 
 
 def test_resume_switching_on_redistribution_keeps_one_consistent_series(tmp_path, reference):

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import mode_rate, run_mode
+from membrane_fem import analysis
 from membrane_fem.spectral import fit_rate, growth_rate_theory
 
 # Gamma = 0: (l, dt) with |sigma| dt = 0.0045 .. 0.005, 30 steps, first 5 skipped (the discrete
@@ -107,3 +108,24 @@ def test_extrapolated_scheme_second_order_at_paper_dt():
     # observed order from three dt: 2 for the extrapolated scheme (measured 1.89); Euler gives
     # ~0.9 and would fail
     assert 1.6 < order < 2.4, (order, rates)
+
+
+def test_energy_changes_match_the_integrated_powers_at_second_order():
+    """The budget in integral form (analysis.budget_integral): over the linear growth of
+    Gamma = 1, l = 4 (412 vertices, extrapolated steps) the free energy's change plus int D dt
+    is the time error of the integral only, O(dt^2): measured 1.2% and 0.33% of int D at
+    dt = 1.2e-3 and 6e-4 (0.085% at 3e-4)."""
+    from membrane_fem import scene as sc
+    from membrane_fem.run import Simulation
+
+    frac = []
+    for dt, n in ((1.2e-3, 20), (6e-4, 40)):
+        s = sc.load({"gamma": 1.0, "initial": {"kind": "mode", "l": 4, "amplitude": 3e-2},
+                     "time": {"dt": dt, "t_end": dt * n, "scheme": "extrapolated"},
+                     "output": {"shapes": False}, "mesh": {"vertices": 412}})
+        rows = Simulation(s).run(None, progress=False)
+        ts = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+        frac.append(analysis.budget_integral(ts, t0=0.006)["unaccounted_fraction"])
+    assert abs(frac[1]) < 0.005, frac
+    # second order: a ratio near 4 (first order would give ~2, a jump between rows ~1)
+    assert 3.0 < frac[0] / frac[1] < 5.5, frac

@@ -48,21 +48,26 @@ def test_sheared_sphere_recovers_quality_on_the_sphere(comm):
     assert moves[-1] < 0.2 * moves[0], moves
 
 
-def test_fraction_scales_the_vertex_correction(comm):
-    """``apply(fraction=f)``: the vertex nodes move by f times the full pass's correction (the
-    error-controlled steps' share of a nominal step, docs/formulation.md); the edge nodes still
-    go to their chord midpoints."""
+def test_fraction_scales_the_whole_pass(comm):
+    """``apply(fraction=f)``: every node, vertex and edge, moves by f times the full pass's
+    correction (to first order; the error-controlled steps' share of a step, docs/formulation.md).
+    A first version scaled the vertices only and snapped the edge nodes back to their chord
+    midpoints in full at every pass."""
     disp = {}
     for f in (1.0, 0.25):
         mesh = _twisted_sphere(comm)
         red = TangentialRedistribution(mesh, strength=0.3)
         x0 = mesh.geometry.x.copy()
         red.apply(fraction=f)
-        d = np.linalg.norm(mesh.geometry.x - x0, axis=1)[red.is_vertex]
-        disp[f] = d
+        disp[f] = np.linalg.norm(mesh.geometry.x - x0, axis=1)[: red.imap.size_local]
+    vertex = red.is_vertex[: red.imap.size_local]
     ratio = disp[0.25] / np.maximum(disp[1.0], 1e-300)
-    big = disp[1.0] > 0.5 * comm.allreduce(float(disp[1.0].max(initial=0.0)), op=MPI.MAX)
-    assert comm.allreduce(bool(np.all(np.abs(ratio[big] - 0.25) < 0.02)), op=MPI.LAND)
+    for part in (vertex, ~vertex):
+        top = comm.allreduce(float(disp[1.0][part].max(initial=0.0)), op=MPI.MAX)
+        assert top > 0.0
+        big = part & (disp[1.0] > 0.5 * top)
+        assert comm.allreduce(bool(np.all(np.abs(ratio[big] - 0.25) < 0.02)), op=MPI.LAND), (
+            "vertex" if part is vertex else "edge")
 
 
 def test_tangent_plane_would_leave_the_surface(comm):
