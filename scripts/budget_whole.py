@@ -1,0 +1,114 @@
+"""The power budget over a whole run, interval by interval, in both of its forms.
+
+For each interval [t_k, t_{k+1}] of ``--edges`` (default: 0, t_b, t_s where the run has them,
+and its last row: t_f for a run stopped by ``time.stop_at_neck``) and for the whole run, from
+the run's ``timeseries.csv``:
+
+- the instantaneous form (the analysis issue's criterion): max |residual| over the interval as
+  a fraction of the whole run's max D, the interval's own max D, and int |residual| dt /
+  int D dt (``membrane_fem.analysis.budget_closure`` is the whole run's maximum);
+- the integral form (``membrane_fem.analysis.budget_integral``): each energy's change minus the
+  integral of its rate (``jump_b``, ``jump_p``, ``jump_c``), and ``unaccounted`` =
+  dF + int D dt - int area_power dt as a fraction of int D dt. What the residual cannot see,
+  because it happens between rows, shows here: the contact model changing (pairs crossing r_c),
+  redistribution and remeshing passes.
+
+Remeshes (the run's frames change shape file, ``shapes.r<k>.bp``, at a remesh or a resume) are
+listed with their times.
+
+Usage:
+    ./mf python scripts/budget_whole.py RUN [--edges 0,0.06,0.41,0.675] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from membrane_fem import analysis
+
+
+def intervals(ts: dict[str, np.ndarray], edges: list[float]) -> list[dict[str, float]]:
+    """Both forms of the budget over each interval of ``edges`` and over the whole run."""
+    t, d, res = ts["t"], ts["D"], ts["residual"]
+    max_d = float(np.abs(d).max())
+    out = []
+    spans = list(zip(edges[:-1], edges[1:], strict=True)) + [(edges[0], edges[-1])]
+    for a, b in spans:
+        sel = (t >= a - 1e-12) & (t <= b + 1e-12)
+        if sel.sum() < 2:
+            continue
+        tt = t[sel]
+        w = np.diff(tt)
+        row = {"t0": float(tt[0]), "t1": float(tt[-1]), "rows": int(sel.sum()),
+               "max_D": float(np.abs(d[sel]).max()),
+               "max_residual_over_run_max_D": float(np.abs(res[sel]).max() / max_d),
+               "int_abs_residual_over_int_D": float(
+                   np.sum(0.5 * (np.abs(res[sel][1:]) + np.abs(res[sel][:-1])) * w)
+                   / np.sum(0.5 * (d[sel][1:] + d[sel][:-1]) * w)),
+               "min_dt": float(ts["dt"][sel].min()), "max_dt": float(ts["dt"][sel].max())}
+        row.update({k: v for k, v in analysis.budget_integral(ts, a, b).items()
+                    if k not in ("t0", "t1", "rows")})
+        out.append(row)
+    return out
+
+
+def segments(folder: Path) -> list[dict[str, float | str]]:
+    """The first frame of each shape file after the first (a remesh or a resume)."""
+    path = folder / "frames.csv"
+    if not path.is_file():
+        return []
+    seen, out = set(), []
+    with path.open() as f:
+        for r in csv.DictReader(f):
+            name = r["shapes_file"]
+            if name not in seen:
+                seen.add(name)
+                if len(seen) > 1:
+                    out.append({"file": name, "step": int(r["step"]), "t": float(r["t"])})
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run", type=Path)
+    ap.add_argument("--edges", default=None, help="interval edges in t (comma-separated)")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    ts = analysis.read_timeseries(args.run)
+    t_last = float(ts["t"][-1])
+    if args.edges:
+        edges = sorted(float(s) for s in args.edges.split(","))
+    else:
+        reg = analysis.regimes(ts)
+        edges = [0.0] + [v for v in (reg["t_b"], reg["t_s_end"]) if v is not None]
+    if edges[-1] < t_last:
+        edges.append(t_last)
+    rows = intervals(ts, edges)
+    result = {"run": str(args.run), "t_last": t_last, "steps": int(ts["step"][-1]),
+              "closure": analysis.budget_closure(ts), "max_D": float(np.abs(ts["D"]).max()),
+              "t_max_residual": float(ts["t"][int(np.argmax(np.abs(ts["residual"])))]),
+              "intervals": rows[:-1], "whole": rows[-1], "segments": segments(args.run)}
+    print(f"{args.run}: {result['steps']} steps to t = {t_last:.4g}; closure "
+          f"{100 * result['closure']:.2f}% of max D {result['max_D']:.4g} "
+          f"(at t = {result['t_max_residual']:.4g})")
+    print("   t0 -     t1   rows    max D  max|res|/maxD  int|res|/intD   jump_b   jump_p"
+          "   jump_c  unaccounted/intD")
+    for r in rows:
+        print(f"{r['t0']:6.4f} - {r['t1']:6.4f} {r['rows']:6d} {r['max_D']:8.3g} "
+              f"{100 * r['max_residual_over_run_max_D']:12.3f}% "
+              f"{100 * r['int_abs_residual_over_int_D']:12.2f}% {r['jump_b']:+8.3f} "
+              f"{r['jump_p']:+8.3f} {r['jump_c']:+8.3f} {100 * r['unaccounted_fraction']:+14.1f}%")
+    for s in result["segments"]:
+        print(f"new shape file {s['file']} at step {s['step']} (t = {s['t']:.4g})")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
