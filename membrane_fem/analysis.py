@@ -88,7 +88,7 @@ def budget_closure(ts: dict[str, np.ndarray]) -> float:
 
 
 def budget_integral(ts: dict[str, np.ndarray], t0: float | None = None,
-                    t1: float | None = None) -> dict[str, float]:
+                    t1: float | None = None, *, rule: str = "trapezoid") -> dict[str, float]:
     """The power budget in integral form over the rows with t0 <= t <= t1 (default: all).
 
     The residual of :func:`budget_closure` checks the powers of each row at its own shape. This
@@ -100,7 +100,15 @@ def budget_integral(ts: dict[str, np.ndarray], t0: float | None = None,
     second-order scheme). ``unaccounted`` = dF + int D dt - int area_power dt, the energy the
     run gained beyond the dissipation (0 for an exact balance), and ``unaccounted_fraction``
     that over int D dt.
+
+    ``rule``: how a rate column is integrated between rows. ``"trapezoid"`` (second order on a
+    smooth run) or ``"left"`` (each row's powers over its own step, first order). They differ
+    where a row's powers are those of a state the step did not reach smoothly: after a
+    redistribution or remeshing pass that excites a stiff transient, the trapezoid spreads the
+    transient's first power over the preceding (possibly long) step.
     """
+    if rule not in ("trapezoid", "left"):
+        raise ValueError(f"rule must be 'trapezoid' or 'left', got {rule!r}")
     t = ts["t"]
     sel = np.ones(len(t), dtype=bool)
     if t0 is not None:
@@ -112,7 +120,8 @@ def budget_integral(ts: dict[str, np.ndarray], t0: float | None = None,
 
     def integral(y: np.ndarray) -> float:
         y = y[sel]
-        return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t[sel])))
+        at = y[:-1] if rule == "left" else 0.5 * (y[1:] + y[:-1])
+        return float(np.sum(at * np.diff(t[sel])))
 
     out: dict[str, float] = {"t0": float(t[sel][0]), "t1": float(t[sel][-1]),
                              "rows": int(sel.sum())}

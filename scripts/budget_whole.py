@@ -8,7 +8,8 @@ the run's ``timeseries.csv``:
   a fraction of the whole run's max D, the interval's own max D, and int |residual| dt /
   int D dt (``membrane_fem.analysis.budget_closure`` is the whole run's maximum);
 - the integral form (``membrane_fem.analysis.budget_integral``): each energy's change minus the
-  integral of its rate (``jump_b``, ``jump_p``, ``jump_c``), and ``unaccounted`` =
+  integral of its rate (``jump_b``, ``jump_p``, ``jump_c``; trapezoidal, and ``*_left`` with
+  each row's powers over its own step), and ``unaccounted`` =
   dF + int D dt - int area_power dt as a fraction of int D dt. What the residual cannot see,
   because it happens between rows, shows here: the contact model changing (pairs crossing r_c),
   redistribution and remeshing passes.
@@ -16,8 +17,12 @@ the run's ``timeseries.csv``:
 Remeshes (the run's frames change shape file, ``shapes.r<k>.bp``, at a remesh or a resume) are
 listed with their times.
 
+``--figure`` draws D and |residual| over time (top) and, per energy, the running change minus the
+running integral of its rate (bottom).
+
 Usage:
     ./mf python scripts/budget_whole.py RUN [--edges 0,0.06,0.41,0.675] [--json FILE]
+        [--figure FILE.png]
 """
 
 from __future__ import annotations
@@ -53,6 +58,9 @@ def intervals(ts: dict[str, np.ndarray], edges: list[float]) -> list[dict[str, f
                "min_dt": float(ts["dt"][sel].min()), "max_dt": float(ts["dt"][sel].max())}
         row.update({k: v for k, v in analysis.budget_integral(ts, a, b).items()
                     if k not in ("t0", "t1", "rows")})
+        left = analysis.budget_integral(ts, a, b, rule="left")
+        row.update({f"{k}_left": left[k] for k in ("jump_b", "jump_p", "jump_c",
+                                                   "unaccounted_fraction")})
         out.append(row)
     return out
 
@@ -73,11 +81,46 @@ def segments(folder: Path) -> list[dict[str, float | str]]:
     return out
 
 
+def figure(ts: dict[str, np.ndarray], edges: list[float], path: Path, title: str) -> None:
+    """D and |residual| (log scale) and the running unaccounted energy per term."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = ts["t"]
+    fig, (a0, a1) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    a0.semilogy(t, np.abs(ts["D"]), lw=0.8, label="D")
+    a0.semilogy(t, np.maximum(np.abs(ts["residual"]), 1e-12), lw=0.6,
+                label="|D + dE_b + dE_p + dE_c - area power|")
+    a0.axhline(0.01 * np.abs(ts["D"]).max(), color="k", ls=":", lw=0.8, label="1% of max D")
+    a0.set_ylabel("power (κ_b / t_c)")
+    a0.legend(fontsize=8, loc="lower left")
+    w = np.diff(t)
+    for k, label in (("b", "E_b"), ("p", "E_p"), ("c", "E_c")):
+        e, r = ts[f"E_{k}"], ts[f"dE_{k}"]
+        run = np.concatenate([[0.0], np.cumsum(np.diff(e) - 0.5 * (r[1:] + r[:-1]) * w)])
+        a1.plot(t, run, lw=1.0, label=f"{label}: change − ∫rate dt")
+    d_int = np.concatenate([[0.0], np.cumsum(0.5 * (ts["D"][1:] + ts["D"][:-1]) * w)])
+    a1.plot(t, 0.01 * d_int, "k:", lw=0.8, label="1% of ∫D dt")
+    a1.set_xlabel("t (t_c)")
+    a1.set_ylabel("energy (κ_b)")
+    a1.legend(fontsize=8, loc="upper left")
+    for ax in (a0, a1):
+        for x in edges[1:-1]:
+            ax.axvline(x, color="0.6", lw=0.6)
+    a0.set_title(title, fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run", type=Path)
     ap.add_argument("--edges", default=None, help="interval edges in t (comma-separated)")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--figure", type=Path, default=None)
     args = ap.parse_args()
     ts = analysis.read_timeseries(args.run)
     t_last = float(ts["t"][-1])
@@ -97,14 +140,18 @@ def main() -> None:
           f"{100 * result['closure']:.2f}% of max D {result['max_D']:.4g} "
           f"(at t = {result['t_max_residual']:.4g})")
     print("   t0 -     t1   rows    max D  max|res|/maxD  int|res|/intD   jump_b   jump_p"
-          "   jump_c  unaccounted/intD")
+          "   jump_c  unaccounted/intD (trapezoid; left rule)")
     for r in rows:
         print(f"{r['t0']:6.4f} - {r['t1']:6.4f} {r['rows']:6d} {r['max_D']:8.3g} "
               f"{100 * r['max_residual_over_run_max_D']:12.3f}% "
               f"{100 * r['int_abs_residual_over_int_D']:12.2f}% {r['jump_b']:+8.3f} "
-              f"{r['jump_p']:+8.3f} {r['jump_c']:+8.3f} {100 * r['unaccounted_fraction']:+14.1f}%")
+              f"{r['jump_p']:+8.3f} {r['jump_c']:+8.3f} {100 * r['unaccounted_fraction']:+14.1f}%; "
+              f"{r['jump_b_left']:+.3f} {r['jump_p_left']:+.3f} {r['jump_c_left']:+.3f} "
+              f"{100 * r['unaccounted_fraction_left']:+.1f}%")
     for s in result["segments"]:
         print(f"new shape file {s['file']} at step {s['step']} (t = {s['t']:.4g})")
+    if args.figure:
+        figure(ts, edges, args.figure, f"{args.run}: {result['steps']} steps to t = {t_last:.4g}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=1) + "\n")

@@ -47,6 +47,9 @@ def test_budget_integral_finds_an_energy_jump_no_power_accounts_for():
     assert analysis.budget_integral(ts, t0=0.0, t1=0.4)["jump_c"] == pytest.approx(0, abs=1e-5)
     with pytest.raises(ValueError, match="fewer than two rows"):
         analysis.budget_integral(ts, t0=2.0)
+    # the left rule is first order: its error on the smooth part is ~ dt/2 * d(rate)/dt
+    left = analysis.budget_integral(ts, t0=0.0, t1=0.4, rule="left")
+    assert 1e-4 < abs(left["jump_b"]) < 5e-3, left
 
 
 def test_smoothing_not_reached_and_no_contact():
