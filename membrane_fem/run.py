@@ -513,11 +513,12 @@ class Simulation:
         pass is scaled by min(1, move / time.max_move), move the step's largest node
         displacement (``x_step``: the nodes before the step): the mesh is corrected per unit
         of the flow's displacement, which is what distorts it. The whole pass is scaled, the
-        edge nodes' snap to their chord midpoints too. A first version scaled by
+        edge nodes' snap to their chord midpoints too. The session-12 rule scaled by
         max(dt / time.dt, move / time.max_move) and the vertex part only; in slow contact
         (Gamma = 1, t > 0.41, max|v| ~ 1) it moved the nodes every step as far as the flow
-        did, injected bending energy (28% of int D dt) and held dt near 5e-5
-        (docs/robustness.md).
+        did and injected bending energy (28% of int D dt over t = 0.675 - 0.70); over that
+        window it was most of the controller's extra steps (476 against 180 now, 146
+        Lagrangian; docs/robustness.md). A step that moves nothing skips the pass.
         """
         self.redistribution_move = 0.0
         if self.redistribution is None:
@@ -530,6 +531,8 @@ class Simulation:
             local = float(np.max(np.linalg.norm(x_prev[:n] - x_step[:n], axis=1), initial=0.0))
             move = self.comm.allreduce(local, op=MPI.MAX)
             fraction = min(1.0, move / self.scene["time.max_move"])
+            if fraction <= 0.0:
+                return
         res = self.redistribution.apply(fraction=fraction)
         # this happens in tight folds (docs/robustness.md: Gamma = 1, 800 vertices, t > 0.47)
         if self.inversion.count():

@@ -12,7 +12,10 @@ the run's ``timeseries.csv``:
   each row's powers over its own step), and ``unaccounted`` =
   dF + int D dt - int area_power dt as a fraction of int D dt. What the residual cannot see,
   because it happens between rows, shows here: the contact model changing (pairs crossing r_c),
-  redistribution and remeshing passes.
+  redistribution and remeshing passes;
+- the residual with E_c's own rate instead of the contact force's power: per step n, the
+  trapezoidal mean over rows n and n + 1 of D + dE_b + dE_p - area_power plus
+  (E_c^{n+1} - E_c^n) / dt_n; its maximum over max D and its median over the step's own D.
 
 Remeshes (the run's frames change shape file, ``shapes.r<k>.bp``, at a remesh or a resume) are
 listed with their times.
@@ -56,6 +59,15 @@ def intervals(ts: dict[str, np.ndarray], edges: list[float]) -> list[dict[str, f
                    np.sum(0.5 * (np.abs(res[sel][1:]) + np.abs(res[sel][:-1])) * w)
                    / np.sum(0.5 * (d[sel][1:] + d[sel][:-1]) * w)),
                "min_dt": float(ts["dt"][sel].min()), "max_dt": float(ts["dt"][sel].max())}
+        # the residual with E_c's own rate: per step n (rows n and n + 1), the trapezoidal mean
+        # of D + dE_b + dE_p - area_power plus the forward difference of E_c over the step
+        i = np.flatnonzero(sel)
+        mean = 0.5 * (ts["D"][i][1:] + ts["D"][i][:-1])
+        other = ts["D"] + ts["dE_b"] + ts["dE_p"] - ts["area_power"]
+        r_ec = 0.5 * (other[i][1:] + other[i][:-1]) + np.diff(ts["E_c"][i]) / w
+        row["max_residual_ec_by_differences_over_run_max_D"] = float(np.abs(r_ec).max() / max_d)
+        row["median_residual_ec_by_differences_over_step_D"] = float(np.median(
+            np.abs(r_ec) / np.maximum(mean, 1e-300)))
         row.update({k: v for k, v in analysis.budget_integral(ts, a, b).items()
                     if k not in ("t0", "t1", "rows")})
         left = analysis.budget_integral(ts, a, b, rule="left")
@@ -147,7 +159,9 @@ def main() -> None:
               f"{100 * r['int_abs_residual_over_int_D']:12.2f}% {r['jump_b']:+8.3f} "
               f"{r['jump_p']:+8.3f} {r['jump_c']:+8.3f} {100 * r['unaccounted_fraction']:+14.1f}%; "
               f"{r['jump_b_left']:+.3f} {r['jump_p_left']:+.3f} {r['jump_c_left']:+.3f} "
-              f"{100 * r['unaccounted_fraction_left']:+.1f}%")
+              f"{100 * r['unaccounted_fraction_left']:+.1f}%; E_c by differences: "
+              f"{100 * r['max_residual_ec_by_differences_over_run_max_D']:.2f}% of max D, "
+              f"median {100 * r['median_residual_ec_by_differences_over_step_D']:.1f}% of D")
     for s in result["segments"]:
         print(f"new shape file {s['file']} at step {s['step']} (t = {s['t']:.4g})")
     if args.figure:

@@ -1,7 +1,9 @@
 """Where E_c's change over a step comes from: the force's power, pairs crossing r_c, subdivision.
 
-From a run's checkpoint, takes ``N`` fixed steps of ``DT`` (the run's scheme, no error control,
-no redistribution) and splits each step's change of E_c (docs/analysis.md, "The budget in
+From a run's checkpoint, takes ``N`` steps of ``DT`` (the run's scheme, no error control, no
+redistribution; the move limit may shorten a step, and the dt column shows what was used; the
+state X^{n+1} is solved twice, once for the power at the end of step n and once to start step
+n+1) and splits each step's change of E_c (docs/analysis.md, "The budget in
 integral form"):
 
 - ``power``: -<f_c, v> dt, the power of the applied (frozen-normal) contact force over the step,
@@ -62,10 +64,10 @@ def main() -> None:
         e1 = c.evaluate().energy
         flagged1 = comm.allreduce(sum(int(f.sum()) for f in c.held().flags), op=MPI.SUM)
         # the force's power at X^{n+1}: the next step's first solve
-        sim.solve_step(step + 1, t + dt, args.dt)
+        dt1 = sim.solve_step(step + 1, t + dt, args.dt)
         if scene["time.scheme"] == "extrapolated":
-            sim.richardson_at_start(step + 1, t + dt, args.dt)
-        row1 = sim.observe(step + 1, t + dt, args.dt)
+            sim.richardson_at_start(step + 1, t + dt, dt1)
+        row1 = sim.observe(step + 1, t + dt, dt1)
         power = 0.5 * (row0["dE_c"] + row1["dE_c"]) * dt
         parts = np.array([e1 - e0, power, e_flags - e_held, e1 - e_flags, 0.0])
         parts[4] = parts[0] - parts[1:4].sum()

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -75,7 +78,6 @@ def test_sigterm_records_the_checkpoint_and_resumes(tmp_path, reference):
     """SIGTERM (a batch system's time limit): the run stops after the current step with a
     checkpoint of it, exit code 130, status.json says interrupted and from which step, and the
     resumed series equals the uninterrupted one."""
-    import json
 
     rows, _ = reference
     out = tmp_path / "term"
@@ -146,10 +148,11 @@ def test_resume_with_a_shorter_step(tmp_path, reference):
     stored = tomllib.loads((out / "scene.toml").read_text())["time"]
     assert stored["dt"] == 0.0005 and stored["dt_min"] == 1e-9
     # each resume records its command and the code it ran (which may differ from the start's)
-    import json
-
     resumed = json.loads((out / "meta.json").read_text())["resumed"][-1]
-    assert "time.dt_min=1e-9" in resumed["command"] and resumed["git"]
+    assert "time.dt_min=1e-9" in resumed["command"]
+    in_git = (Path(__file__).resolve().parents[1] / ".git").exists()
+    pattern = r"[0-9a-f]{40}(-dirty)?" if in_git else r"unknown|[0-9a-f]{40}(-dirty)?"
+    assert re.fullmatch(pattern, resumed["git"]), resumed["git"]
 
 
 def test_resume_switching_on_redistribution_keeps_one_consistent_series(tmp_path, reference):
