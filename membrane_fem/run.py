@@ -500,25 +500,19 @@ class Simulation:
         self.mesh.geometry.x[:] = x_prev
         return ninv
 
-    def redistribute(self, dt: float, x_step: np.ndarray) -> None:
+    def redistribute(self, x_step: np.ndarray) -> None:
         """Step 6: one tangential redistribution pass (kept only if no element inverts).
 
         With fixed steps a pass applies ``mesh.redistribute_strength`` (omega) of its
         correction: a step is nominal, or shortened by the move limit to a node displacement
-        near ``time.max_move``. With ``time.tolerance`` a step can be far shorter than both
-        (dt ~ 1e-6 where the error estimate resolves a stiff transient), and omega per step
-        would then be a fast mesh motion of its own: each pass re-interpolates the surface,
-        the mesh-scale roughness it leaves relaxes stiffly, the estimate keeps dt short, and
-        the loop held dt near 2e-6 for hundreds of steps (docs/robustness.md). So there the
-        pass is scaled by min(1, move / time.max_move), move the step's largest node
-        displacement (``x_step``: the nodes before the step): the mesh is corrected per unit
-        of the flow's displacement, which is what distorts it. The whole pass is scaled, the
-        edge nodes' snap to their chord midpoints too. The session-12 rule scaled by
-        max(dt / time.dt, move / time.max_move) and the vertex part only; in slow contact
-        (Gamma = 1, t > 0.41, max|v| ~ 1) it moved the nodes every step as far as the flow
-        did and injected bending energy (28% of int D dt over t = 0.675 - 0.70); over that
-        window it was most of the controller's extra steps (476 against 180 now, 146
-        Lagrangian; docs/robustness.md). A step that moves nothing skips the pass.
+        near ``time.max_move``. With ``time.tolerance`` a step can be far shorter, and a full
+        pass per step would be a mesh motion of its own, faster than the flow (the loops and
+        the injected bending energy of docs/robustness.md, "Redistribution under
+        error-controlled steps" and "Redistribution in slow contact"). So there the whole
+        pass, vertex and edge nodes, is scaled by min(1, move / time.max_move), move the
+        step's largest node displacement (``x_step``: the nodes before the step): the mesh is
+        corrected per unit of the flow's displacement, which is what distorts it. A step that
+        moves nothing skips the pass.
         """
         self.redistribution_move = 0.0
         if self.redistribution is None:
@@ -744,7 +738,7 @@ class Simulation:
                     raise RunFailure(step + 1, t + dt,
                                      f"{ninv} inverted element(s) after the update; try a "
                                      "smaller time.dt or a finer mesh", mesh_failure=True)
-                self.redistribute(dt, x_prev)
+                self.redistribute(x_prev)
                 step += 1
                 # t^n = n dt exactly while the nominal step is used (no round-off drift)
                 t = step * self.dt if dt == self.dt and t == (step - 1) * self.dt else t + dt
@@ -806,6 +800,21 @@ class Simulation:
             shapes.close()
         log.info("finished %d steps to t = %.6g in %.1f s", step, t, wall)
         return rows
+
+
+def from_checkpoint(folder: Path, overrides: dict[str, Any] | None = None,
+                    comm: MPI.Comm = MPI.COMM_WORLD) -> tuple[Simulation, int, float]:
+    """The simulation of a run folder at its checkpoint, for studies that step it by hand
+    (scripts/contact_jumps.py, scripts/redistribution_energy.py): the stored scene with
+    ``overrides`` (any keys; this is not a resume, nothing is written), and the checkpoint's
+    step and time."""
+    from membrane_fem import scene as sc
+
+    scene = sc.load(Path(folder) / "scene.toml", overrides or {})
+    ck = checkpoint.read(Path(folder), comm)
+    sim = Simulation(scene, comm, resume=ck)
+    sim.area0 = float(ck["area0"])  # the area-drift feedback's reference, as a resume sets it
+    return sim, int(ck["step"]), float(ck["t"])
 
 
 def run_scene(sim: Simulation, out: Path | None, progress: bool = True,

@@ -27,9 +27,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from membrane_fem import checkpoint
-from membrane_fem import run as mrun
-from membrane_fem import scene as sc
+from membrane_fem.run import from_checkpoint
 
 
 def main() -> None:
@@ -38,14 +36,12 @@ def main() -> None:
     ap.add_argument("--dt", type=float, default=2e-5)
     ap.add_argument("--steps", type=int, default=8)
     args = ap.parse_args()
-    scene = sc.load(args.run / "scene.toml", {"time.tolerance": 0.0, "mesh.redistribute": False})
-    if not scene["contact.enabled"]:
-        raise SystemExit(f"{args.run}: contact is off in this run")
     comm = MPI.COMM_WORLD
-    ck = checkpoint.read(args.run, comm)
-    sim = mrun.Simulation(scene, comm, resume=ck)
-    sim.area0 = float(ck["area0"])
-    step, t = int(ck["step"]), float(ck["t"])
+    sim, step, t = from_checkpoint(args.run, {"time.tolerance": 0.0, "mesh.redistribute": False},
+                                   comm)
+    scene = sim.scene
+    if sim.contact is None:
+        raise SystemExit(f"{args.run}: contact is off in this run")
     c = sim.contact
     total = np.zeros(5)
     say = print if comm.rank == 0 else (lambda *a, **k: None)

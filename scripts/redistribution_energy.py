@@ -19,9 +19,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from membrane_fem import checkpoint
-from membrane_fem import run as mrun
-from membrane_fem import scene as sc
+from membrane_fem.run import from_checkpoint
 
 
 def main() -> None:
@@ -30,14 +28,11 @@ def main() -> None:
     ap.add_argument("--dt", type=float, default=1e-4)
     ap.add_argument("--steps", type=int, default=6)
     args = ap.parse_args()
-    scene = sc.load(args.run / "scene.toml")
-    if not scene["mesh.redistribute"]:
-        raise SystemExit(f"{args.run}: mesh.redistribute is off in this run")
     comm = MPI.COMM_WORLD
-    ck = checkpoint.read(args.run, comm)
-    sim = mrun.Simulation(scene, comm, resume=ck)
-    sim.area0 = float(ck["area0"])
-    step, t = int(ck["step"]), float(ck["t"])
+    sim, step, t = from_checkpoint(args.run, comm=comm)
+    scene = sim.scene
+    if sim.redistribution is None:
+        raise SystemExit(f"{args.run}: mesh.redistribute is off in this run")
 
     def energies() -> np.ndarray:
         sim.solver.update_curvature()
@@ -57,7 +52,7 @@ def main() -> None:
         x_step = sim.mesh.geometry.x.copy()
         sim.advance(step, t, dt)
         e1 = energies()
-        sim.redistribute(dt, x_step)
+        sim.redistribute(x_step)
         e2 = energies()
         flow += e1 - e0
         passes += e2 - e1
