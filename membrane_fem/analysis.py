@@ -241,30 +241,45 @@ def rim(x: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray, float
 
 
 def neck_radius(x: np.ndarray, cells: np.ndarray | None = None, *,
-                bin_width: float | None = None) -> dict[str, float] | None:
-    """Radius of the neck of an invaginated (cup or stomatocyte) shape from its nodes.
+                bin_width: float | None = None,
+                method: str = "surface") -> dict[str, float] | None:
+    """Radius of the neck of an invaginated (cup or stomatocyte) shape.
 
-    About the symmetry axis (:func:`symmetry_axis`), the nodes are binned by height z (bins of
-    ``bin_width``, default twice the mean nearest-node distance) and r(z) is the least distance
-    of a node to the axis in each bin. A closed end of the shape crosses the axis (r ~ 0 in its
-    end bin); an open end (the mouth of the invagination) does not. From the open end inward,
-    r(z) falls through the mouth and the neck and rises again in the inner compartment: the neck
-    radius is the first local minimum of r(z), or the mouth's r if r only falls (an open cup).
+    With the mesh's ``cells`` (what runs and :func:`neck_series` use), two methods:
 
-    With the mesh's ``cells`` the axis is that of the :func:`rim` instead (a nearly spherical
-    double-walled shape has no principal axis of its own), and r(z) is walked downhill from the
-    rim's plane to its first local minimum, so a neck narrower than a bin is still found (an end
-    is not judged closed by its radius).
+    - ``"surface"`` (the default since session 14; :func:`_neck_on_surface`): everything is
+      measured on the surface itself (the flat triangulation through all nodes), not on its
+      nodes, so a remesh of the same shape does not move the result: the rim is the zero level
+      set of n . (x - c) (c the volume centroid), the axis the normal of its best-fit plane, and
+      the neck the first local minimum of the distance from the axis to the surface, walking
+      downhill from the rim's plane.
+    - ``"nodes"`` (sessions 10-13; :func:`_neck_at_rim`): the rim is the loop of mesh edges
+      between corner triangles of opposite sign of n . (x_f - c) (:func:`rim`), and r(z) is the
+      least distance of a node to the rim's axis in bins of height, walked downhill from the rim's
+      plane. Both the loop and the bins follow the mesh, so a remesh moves the result by up to a
+      quarter of the mesh size (docs/analysis.md, "Neck detector").
+
+    Without ``cells`` (points only): about the symmetry axis (:func:`symmetry_axis`), the nodes
+    are binned by height z (bins of ``bin_width``, default twice the mean nearest-node distance)
+    and r(z) is the least distance of a node to the axis in each bin. A closed end of the shape
+    crosses the axis (r ~ 0 in its end bin); an open end (the mouth of the invagination) does
+    not. From the open end inward, r(z) falls through the mouth and the neck and rises again in
+    the inner compartment: the neck radius is the first local minimum of r(z), or the mouth's r
+    if r only falls (an open cup).
 
     Returns:
-        None unless exactly one end is open (a sphere has none, a discocyte two) or, with
-        ``cells``, a rim is found; else ``{"r_neck", "z_neck", "r_mouth"}`` in the units of ``x``
-        (z measured from the centroid along the axis, toward the open end; with ``cells``,
-        r_mouth is the rim's mean radius).
+        None if no neck or mouth is found (a sphere; a discocyte without cells; a rim that is not
+        near-planar); else ``{"r_neck", "z_neck", "r_mouth"}`` in the units of ``x`` (z measured
+        from the centroid along the axis, toward the open end; with ``cells``, r_mouth is the
+        rim's mean radius, and an open cup, with no neck below its rim, reports it as r_neck).
     """
     from scipy.spatial import cKDTree
 
+    if method not in ("surface", "nodes"):
+        raise ValueError(f"neck_radius: method must be 'surface' or 'nodes', got {method!r}")
     x = np.asarray(x, dtype=float)
+    if cells is not None and method == "surface":
+        return _neck_on_surface(x, cells)
     if bin_width is None:
         d, _ = cKDTree(x).query(x, k=2)
         bin_width = 2.0 * float(np.mean(d[:, 1]))
@@ -300,6 +315,187 @@ def neck_radius(x: np.ndarray, cells: np.ndarray | None = None, *,
         if best is None or out["r_neck"] < best["r_neck"]:
             best = out
     return best
+
+
+def flat_surface(x: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The flat triangulation through all nodes of a mesh: the four sub-triangles of each P2
+    cell (m, 6), or the triangles themselves (m, 3); returned as compact (V, F), unused nodes
+    dropped. It lies within O(h^3) of the curved P2 surface."""
+    from membrane_fem.remesh import split_p2
+
+    cells = np.asarray(cells)
+    tri = split_p2(cells) if cells.shape[1] == 6 else cells[:, :3]
+    used, inverse = np.unique(tri, return_inverse=True)
+    return np.asarray(x, dtype=float)[used], inverse.reshape(-1, 3)
+
+
+def volume_centroid(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Centroid of the volume enclosed by the closed triangulation (V, F), either orientation
+    (divergence theorem over the tetrahedra from the origin): unlike the mean of the nodes it
+    does not depend on where the mesh puts them."""
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    vol = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+    return (vol[:, None] * (a + b + c)).sum(axis=0) / (4.0 * vol.sum())
+
+
+def rim_curve(V: np.ndarray, F: np.ndarray, c: np.ndarray) -> list[np.ndarray]:
+    """The zero level set of g = n . (x - c) on the triangulation (V, F): the curve where the
+    surface turns from facing away from ``c`` (the outer sheet) to facing it (the inner sheet of
+    an invagination). g is evaluated at the nodes (area-weighted node normals) and interpolated
+    linearly, so the curve moves continuously with the surface, not in mesh edges.
+
+    Returns:
+        Its connected pieces, longest first, each an (k, 2, 3) array of k segments (empty if g
+        does not change sign: no face turns toward c).
+    """
+    a, b, cc = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    fn = np.cross(b - a, cc - a)
+    vn = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(vn, F[:, k], fn)
+    g = np.einsum("ij,ij->i", vn, V - c)
+    pos = g >= 0
+    if pos.all() or not pos.any():
+        return []
+    local = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    edges, eid = np.unique(np.sort(local, axis=1), axis=0, return_inverse=True)
+    eid = eid.reshape(3, -1).T  # (m, 3): the edge ids of each triangle
+    cut = pos[edges[:, 0]] != pos[edges[:, 1]]
+    gi, gj = g[edges[:, 0]], g[edges[:, 1]]
+    lam = np.where(cut, gi / np.where(cut, gi - gj, 1.0), 0.0)
+    p = V[edges[:, 0]] + lam[:, None] * (V[edges[:, 1]] - V[edges[:, 0]])
+    fc = cut[eid]
+    tri = np.flatnonzero(fc.sum(axis=1) == 2)  # a sign change cuts two edges of a triangle
+    pair = eid[tri][fc[tri]].reshape(-1, 2)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    ne = len(edges)
+    graph = coo_matrix((np.ones(len(pair)), (pair[:, 0], pair[:, 1])), shape=(ne, ne))
+    _, label = connected_components(graph, directed=False)
+    comp = label[pair[:, 0]]
+    seg = p[pair]  # (k, 2, 3)
+    length = np.bincount(comp, weights=np.linalg.norm(seg[:, 0] - seg[:, 1], axis=1))
+    return [seg[comp == j] for j in np.argsort(-length, kind="stable") if length[j] > 0]
+
+
+def _line_hits(V: np.ndarray, F: np.ndarray, origin: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """The parameters s at which the line origin + s a crosses the triangles (V, F)."""
+    v0, v1, v2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    e1, e2 = v1 - v0, v2 - v0
+    p = np.cross(a, e2)
+    det = np.einsum("ij,ij->i", e1, p)
+    ok = np.abs(det) > 1e-14
+    det = np.where(ok, det, 1.0)
+    t = origin - v0
+    u = np.einsum("ij,ij->i", t, p) / det
+    q = np.cross(t, e1)
+    v = (q @ a) / det
+    s = np.einsum("ij,ij->i", e2, q) / det
+    return s[ok & (u >= 0) & (v >= 0) & (u + v <= 1)]
+
+
+def surface_rim(V: np.ndarray, F: np.ndarray, c: np.ndarray, *,
+                planarity: float = 0.35) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """The rim of an invagination on the triangulation (V, F) (:func:`flat_surface`): the
+    longest piece of :func:`rim_curve` about c (the volume centroid), with its centre and plane
+    by length-weighted least squares. Returns the centre, the plane's unit normal oriented away
+    from c (toward the open end: the axis) and the piece's mean radius about that axis; None if
+    there is no piece of at least six segments, or it is not near-planar (sqrt of the least /
+    largest eigenvalue of its second moments above ``planarity``: a wrinkle, not a rim)."""
+    pieces = rim_curve(V, F, c)
+    if not pieces or len(pieces[0]) < 6:
+        return None
+    seg = pieces[0]
+    mid = seg.mean(axis=1)
+    w = np.linalg.norm(seg[:, 0] - seg[:, 1], axis=1)
+    centre = (w[:, None] * mid).sum(axis=0) / w.sum()
+    q = mid - centre
+    lam, vec = np.linalg.eigh(np.einsum("k,ki,kj->ij", w, q, q) / w.sum())
+    if np.sqrt(max(lam[0], 0.0) / lam[2]) > planarity:
+        return None
+    a = vec[:, 0] if np.dot(vec[:, 0], centre - c) >= 0 else -vec[:, 0]
+    r_rim = float(np.sum(w * np.linalg.norm(q - np.outer(q @ a, a), axis=1)) / w.sum())
+    return centre, a, r_rim
+
+
+def _neck_on_surface(x: np.ndarray, cells: np.ndarray, *, planarity: float = 0.35,
+                     samples_per_h: int = 10) -> dict[str, float] | None:
+    """The ``"surface"`` method of :func:`neck_radius`.
+
+    1. The rim, its centre and the axis a (:func:`surface_rim`, about the volume centroid c).
+    2. d(s), the distance from the point centre + s a to the surface, is sampled every
+       h / ``samples_per_h`` (h the mean edge of the flat triangulation) between the axis's
+       nearest crossings of the surface on either side of the rim's plane.
+    3. From s = 0, d is walked downhill to its first local minimum: the neck. The neck is a
+       saddle of the distance to the surface (least along the channel, largest across it), so
+       the point is refined twice in turn along the axis (least distance) and across it (largest
+       distance, in the plane normal to a); its distance to the surface is r_neck. An
+       off-centre axis would otherwise read the distance to the nearer wall. If the walk ends
+       at a crossing (an open cup or a dimple, whose bottom the axis meets) there is no neck
+       below the rim, and the rim's mean radius is reported.
+    """
+    import gpytoolbox
+
+    V, F = flat_surface(x, cells)
+    c = volume_centroid(V, F)
+    found = surface_rim(V, F, c, planarity=planarity)
+    if found is None:
+        return None
+    centre, a, r_rim = found
+    z_rim = float((centre - c) @ a)
+    hits = _line_hits(V, F, centre, a)
+    reach = 2.0 * float(np.linalg.norm(V - c, axis=1).max())
+    s_in = float(hits[hits < 0].max()) if np.any(hits < 0) else -reach
+    s_out = float(hits[hits > 0].min()) if np.any(hits > 0) else reach
+    corners = V[F]
+    h = float(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).mean())
+    n = int(np.clip(np.ceil((s_out - s_in) * samples_per_h / h), 20, 5000))
+    s = np.linspace(s_in, s_out, n + 1)
+
+    def dist_from(origin: np.ndarray, ss: np.ndarray) -> np.ndarray:
+        d2, _, _ = gpytoolbox.squared_distance(origin + np.outer(ss, a), V, F=F, use_cpp=True)
+        return np.sqrt(np.asarray(d2, dtype=float))
+
+    d = dist_from(centre, s)
+    i = int(np.argmin(np.abs(s)))
+    while True:  # downhill to the first local minimum
+        lower = [j for j in (i - 1, i + 1) if 0 <= j <= n and d[j] < d[i]]
+        if not lower:
+            break
+        i = min(lower, key=lambda j: d[j])
+    if i in (0, n):  # the walk met a crossing (or left the shape): no neck below the rim
+        return {"r_neck": r_rim, "z_neck": z_rim, "r_mouth": r_rim}
+    # The neck is a saddle of the distance to the surface: least along the channel, largest
+    # across it. The rim's centre is off the channel's centre by O(h^2) and more on a coarse
+    # mesh, and an off-centre point is nearer one wall, so the minimum along the line is refined
+    # (three nested grids) and the point then moved across the channel to where the distance
+    # is largest (three nested grids in the plane), twice.
+    u = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(a, u)
+    origin, lo, hi = centre, s[i - 1], s[i + 1]
+    grid = np.linspace(-1.0, 1.0, 17)
+    gu, gv = (g.ravel() for g in np.meshgrid(grid, grid))
+    for _ in range(2):
+        for _ in range(3):  # along the line: each pass narrows the bracket 32-fold
+            ss = np.linspace(lo, hi, 65)
+            dd = dist_from(origin, ss)
+            k = int(np.clip(np.argmin(dd), 1, 63))
+            lo, hi = ss[k - 1], ss[k + 1]
+        point = origin + ss[np.argmin(dd)] * a
+        width = 0.5 * float(dd.min())
+        for _ in range(3):  # across: each pass narrows the square 4-fold
+            trial = point + width * (np.outer(gu, u) + np.outer(gv, v))
+            d2, _, _ = gpytoolbox.squared_distance(trial, V, F=F, use_cpp=True)
+            point = trial[int(np.argmax(d2))]
+            width *= 0.25
+        shift = ((point - centre) @ a)
+        origin = point - shift * a
+        lo, hi = shift - 2.0 * h / samples_per_h, shift + 2.0 * h / samples_per_h
+    d2, _, _ = gpytoolbox.squared_distance(point[None], V, F=F, use_cpp=True)
+    return {"r_neck": float(np.sqrt(d2[0])), "z_neck": z_rim + float((point - centre) @ a),
+            "r_mouth": r_rim}
 
 
 def _axis_crossings(x: np.ndarray, cells: np.ndarray, origin: np.ndarray, a: np.ndarray,
@@ -355,25 +551,29 @@ def _neck_at_rim(x: np.ndarray, cells: np.ndarray, bin_width: float,
     return {"r_neck": float(r[i]), "z_neck": z_neck, "r_mouth": r_rim}
 
 
-def frame_neck(x: np.ndarray, cells: np.ndarray) -> tuple[float, float]:
-    """One frame's neck radius (NaN if :func:`neck_radius` finds none) and mesh resolution h,
-    the mean edge length of its corner triangles: the two numbers the t_f detector compares."""
-    neck = neck_radius(x, cells if cells.shape[0] > 1 else None)
+def frame_neck(x: np.ndarray, cells: np.ndarray, *,
+               method: str = "surface") -> tuple[float, float]:
+    """One frame's neck radius (NaN if :func:`neck_radius` finds none; ``method`` as there) and
+    mesh resolution h, the mean edge length of its corner triangles: the two numbers the t_f
+    detector compares."""
+    neck = neck_radius(x, cells if cells.shape[0] > 1 else None, method=method)
     corners = x[cells[:, :3]]
     edges = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)
     return (np.nan if neck is None else neck["r_neck"]), float(edges.mean())
 
 
-def neck_series(folder: str | Path, frames: int | None = None) -> dict[str, np.ndarray]:
+def neck_series(folder: str | Path, frames: int | None = None, *,
+                method: str = "surface") -> dict[str, np.ndarray]:
     """Neck radius of every frame of a run (``frames/NNNN.npz``, the first ``frames`` only if
-    given): arrays ``t``, ``r_neck`` (NaN where :func:`neck_radius` finds no neck), ``h``, the
-    mean edge length of the frame's corner triangles (the mesh resolution), and ``spread``."""
+    given; ``method`` as in :func:`neck_radius`): arrays ``t``, ``r_neck`` (NaN where
+    :func:`neck_radius` finds no neck), ``h``, the mean edge length of the frame's corner
+    triangles (the mesh resolution), and ``spread``."""
     files = sorted((Path(folder) / "frames").glob("[0-9]*.npz"))[:frames]
     t, r, h, spread = [], [], [], []
     for f in files:
         with np.load(f) as d:
             x, cells, tt = d["x"], d["cells"], float(d["t"])
-        rn, hh = frame_neck(x, cells)
+        rn, hh = frame_neck(x, cells, method=method)
         t.append(tt)
         r.append(rn)
         h.append(hh)

@@ -1,10 +1,11 @@
 """Folding to the mesh resolution: neck radius against time for runs that fold, with t_f.
 
-For each run folder: the neck radius of every frame (``membrane_fem.analysis.neck_series``, the
-rim detector), the mesh resolution h (mean corner edge), the remeshes (``meta.json``), t_cup
-(the first axisymmetric frame after contact) and t_f (``folding_time`` after t_cup: the neck
-at most h after three narrowing frames; also at most 1.15 h, its sensitivity to the
-threshold), and three folding durations: t_f - t_cup, t_f - t_s
+For each run folder: the neck radius of every frame (``membrane_fem.analysis.neck_series``;
+``--neck-method``, default the surface method), the mesh resolution h (mean corner edge), the
+remeshes (``meta.json``) and the neck in the frames on either side of each, t_cup (the first
+axisymmetric frame after contact) and t_f (``folding_time`` after t_cup: the neck at most h
+after three narrowing frames; also at most 1.15 h, its sensitivity to the threshold), and
+three folding durations: t_f - t_cup, t_f - t_s
 (the energy detector) and the neck's closing time t_f - t_0.3, t_0.3 being the last frame
 before t_f with a neck wider than 0.3 R (or none: the start of the final narrowing). Writes a
 figure and a JSON summary with the power-law fits of each against Gamma, over all runs and over
@@ -12,7 +13,8 @@ the runs whose last frame is the paper's single-necked shape (``analysis.rim_loo
 
 Usage:
     ./mf python scripts/fig_folding.py RUN [RUN ...] \\
-        [--figure docs/figures/folding.png] [--json docs/benchmarks/folding.json]
+        [--figure docs/figures/folding.png] [--json docs/benchmarks/folding.json] \\
+        [--neck-method surface|nodes]
 """
 
 from __future__ import annotations
@@ -48,13 +50,13 @@ def closing_start(necks: dict, t_f: float | None, r0: float = CLOSING_FROM) -> f
     return float(t[k])
 
 
-def summarise(folder: Path) -> dict:
+def summarise(folder: Path, method: str = "surface") -> dict:
     scene = (folder / "scene.toml").read_text()
     gamma = float(next(line.split("=")[1] for line in scene.splitlines()
                        if line.startswith("gamma")))
     ts = analysis.read_timeseries(folder)
     reg = analysis.regimes(ts)
-    necks = analysis.neck_series(folder)
+    necks = analysis.neck_series(folder, method=method)
     t_cup = analysis.cup_time(necks, reg["t_b"])
     after = next((v for v in (t_cup, reg["t_s_end"], reg["t_b"]) if v), None)
     t_f = analysis.folding_time(necks, after=after)
@@ -65,6 +67,15 @@ def summarise(folder: Path) -> dict:
         loops = analysis.rim_loops(d["x"], d["cells"])  # 1: the paper's single-necked shape
     status = json.loads((folder / "status.json").read_text())
     ok = np.isfinite(necks["r_neck"])
+    # the neck across each remesh: the last frame before it and the first after
+    jumps = []
+    for m in meta.get("remeshes", []):
+        k = int(np.searchsorted(necks["t"], m["t"], side="right"))
+        if 0 < k < len(necks["t"]):
+            jumps.append({"t": m["t"], "t_before": float(necks["t"][k - 1]),
+                          "t_after": float(necks["t"][k]),
+                          "before": float(necks["r_neck"][k - 1]),
+                          "after": float(necks["r_neck"][k])})
     return {
         "folder": str(folder), "gamma": gamma, "t_b": reg["t_b"], "t_s_end": reg["t_s_end"],
         "t_cup": t_cup, "t_f": t_f, f"t_f_{LOOSE:g}h": t_f_loose,
@@ -77,6 +88,7 @@ def summarise(folder: Path) -> dict:
         "stopped_at_neck": status.get("stopped_at_neck"),
         "r_neck_last": float(necks["r_neck"][ok][-1]) if ok.any() else None,
         "h_last": float(necks["h"][-1]),
+        "neck_method": method, "neck_at_remeshes": jumps,
         "remeshes": [{k: r[k] for k in ("step", "t", "vertices_before", "vertices_after",
                                         "quality_before", "quality_after")}
                      for r in meta.get("remeshes", [])],
@@ -93,13 +105,15 @@ def main() -> None:
     ap.add_argument("runs", nargs="+", type=Path)
     ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "folding.png")
     ap.add_argument("--json", type=Path, default=ROOT / "docs" / "benchmarks" / "folding.json")
+    ap.add_argument("--neck-method", choices=("surface", "nodes"), default="surface",
+                    help="analysis.neck_radius's method (nodes: the detector of sessions 10-13)")
     args = ap.parse_args()
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = [summarise(f) for f in args.runs]
+    runs = [summarise(f, args.neck_method) for f in args.runs]
     fig = plt.figure(figsize=(max(7.0, 2.6 * len(runs)), 7.4))
     grid = fig.add_gridspec(2, len(runs), height_ratios=[1.3, 1.0])
     ax = fig.add_subplot(grid[0, :])
@@ -107,7 +121,9 @@ def main() -> None:
         last = sorted((folder / "frames").glob("[0-9]*.npz"))[-1]  # by a plane through the rim axis
         with np.load(last) as d:
             x, cells, t_last = d["x"], d["cells"], float(d["t"])
-        found = analysis.rim(x, cells)
+        found = (analysis.surface_rim(*(vf := analysis.flat_surface(x, cells)),
+                                      analysis.volume_centroid(*vf))
+                 if args.neck_method == "surface" else analysis.rim(x, cells))
         c, a = (found[0], found[1]) if found else analysis.symmetry_axis(x)
         e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
         e1 /= np.linalg.norm(e1)

@@ -186,7 +186,7 @@ def test_stop_at_neck_ends_the_run_at_the_first_frame_at_the_resolution(tmp_path
 
     calls = []
 
-    def fake_neck(x, cells=None):  # a neck that narrows by 0.05 per frame, from 0.3
+    def fake_neck(x, cells=None, **_):  # a neck that narrows by 0.05 per frame, from 0.3
         calls.append(len(x))
         return {"r_neck": 0.3 - 0.05 * (len(calls) - 1), "z_neck": 0.0, "r_mouth": 1.0}
 
@@ -293,3 +293,30 @@ def test_a_resumed_run_restores_the_neck_series_of_its_frames(tmp_path):
     again._restore_necks(out, int(ck["frames"]))
     assert again.necks["t"] == pytest.approx(first.necks["t"])
     assert np.all(np.isnan(again.necks["r_neck"])) and again.t_contact is None
+
+
+@pytest.mark.parametrize("rn", [0.08, 0.2])
+def test_surface_neck_does_not_depend_on_the_mesh(rn):
+    """The same stomatocyte, remeshed isotropically (gpytoolbox's Botsch-Kobbelt remesher, the
+    one ``mesh.remesh_quality`` uses) at two resolutions and in two orientations, so no ring of
+    nodes sits at the throat: the surface method recovers rn up to the chord error of flat
+    triangles around a channel of radius rn (<= h^2 / (8 rn), here 0.002-0.006) on every mesh,
+    and two meshes of one resolution agree to a tenth of their edge. The nodes method (sessions
+    10-13) missed by 0.002-0.056 on the same meshes, or found no near-planar rim."""
+    gpytoolbox = pytest.importorskip("gpytoolbox")
+    x, tris = _revolve_mesh(_stomatocyte(rn, rt=0.12, zc=0.5, zi=0.1, m=80, m_neck=30),
+                            n_phi=96)
+    for h in (0.09, 0.06):
+        found = []
+        for seed in (0, 1):
+            q, _ = np.linalg.qr(np.random.default_rng(seed).normal(size=(3, 3)))
+            v, f = gpytoolbox.remesh_botsch(x @ q.T, tris.astype(np.int32), i=10, h=h,
+                                            project=True)
+            corners = v[f]
+            hbar = float(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).mean())
+            out = analysis.neck_radius(v, f)
+            assert out is not None
+            assert abs(out["r_neck"] - rn) <= 1.5 * hbar ** 2 / (8 * rn) + 1e-3, (h, seed, out)
+            assert out["r_neck"] < out["r_mouth"] < rn + 0.12
+            found.append(out["r_neck"])
+        assert abs(found[0] - found[1]) < 0.1 * hbar, (h, found)
