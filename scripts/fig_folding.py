@@ -71,11 +71,13 @@ def summarise(folder: Path, method: str = "surface") -> dict:
     jumps = []
     for m in meta.get("remeshes", []):
         k = int(np.searchsorted(necks["t"], m["t"], side="right"))
-        if 0 < k < len(necks["t"]):
-            jumps.append({"t": m["t"], "t_before": float(necks["t"][k - 1]),
-                          "t_after": float(necks["t"][k]),
-                          "before": float(necks["r_neck"][k - 1]),
-                          "after": float(necks["r_neck"][k])})
+        if 1 < k < len(necks["t"]):
+            t3, r3 = necks["t"][k - 2:k + 1], necks["r_neck"][k - 2:k + 1]
+            trend = r3[1] + (r3[1] - r3[0]) / (t3[1] - t3[0]) * (t3[2] - t3[1])
+            jumps.append({"t": m["t"], "t_before": float(t3[1]), "t_after": float(t3[2]),
+                          "before": float(r3[1]), "after": float(r3[2]),
+                          # the after-frame against the trend of the two frames before
+                          "excess": float(r3[2] - trend)})
     return {
         "folder": str(folder), "gamma": gamma, "t_b": reg["t_b"], "t_s_end": reg["t_s_end"],
         "t_cup": t_cup, "t_f": t_f, f"t_f_{LOOSE:g}h": t_f_loose,
