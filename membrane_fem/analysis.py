@@ -501,20 +501,8 @@ def _neck_on_surface(x: np.ndarray, cells: np.ndarray, *, planarity: float = 0.3
 def _axis_crossings(x: np.ndarray, cells: np.ndarray, origin: np.ndarray, a: np.ndarray,
                     s_lo: float, s_hi: float) -> int:
     """How many corner triangles the line origin + s a crosses with s in [s_lo, s_hi]."""
-    tri = np.asarray(cells)[:, :3]
-    v0, v1, v2 = x[tri[:, 0]], x[tri[:, 1]], x[tri[:, 2]]
-    e1, e2 = v1 - v0, v2 - v0
-    p = np.cross(a, e2)
-    det = np.einsum("ij,ij->i", e1, p)
-    ok = np.abs(det) > 1e-14
-    det = np.where(ok, det, 1.0)
-    t = origin - v0
-    u = np.einsum("ij,ij->i", t, p) / det
-    q = np.cross(t, e1)
-    v = (q @ a) / det
-    s = np.einsum("ij,ij->i", e2, q) / det
-    hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (s >= s_lo) & (s <= s_hi)
-    return int(hit.sum())
+    s = _line_hits(x, np.asarray(cells)[:, :3], origin, a)
+    return int(np.count_nonzero((s >= s_lo) & (s <= s_hi)))
 
 
 def _neck_at_rim(x: np.ndarray, cells: np.ndarray, bin_width: float,
