@@ -13,7 +13,9 @@ amplitudes it also records the prediction of the third sweep from the first two,
 t_b(A3) = t_b(A2) + [t_b(A2) - t_b(A1)] ln(A2/A3) / ln(A1/A2), against what it measured.
 Tables labelled "... no noise ..." (runs from the meshed sphere, ``initial.kind = sphere``) are
 compared with each other: sigma_max * [t_b(3230) - t_b(800)] is how many more e-foldings the
-finer mesh's own seed needs (docs/analysis.md).
+finer mesh's own seed needs (docs/analysis.md); and each noisy sweep with the noise-free one of its
+mesh: sigma_max * [t_b(no noise) - t_b(A)] is how many e-foldings the imposed noise leads the
+mesh's own seed (``noise_lead_over_seed``).
 
 Usage:
     ./mf python scripts/fig_tb.py [--sweeps ...] [--amplitudes 1e-3,1e-5,1e-7,1e-9]
@@ -36,6 +38,7 @@ DEFAULT = ";".join([f"800 vertices A = 1e-3={B / 'timescales_tb_800.json'}",
                     f"800 vertices A = 1e-7={B / 'timescales_tb_800_a1e-7.json'}",
                     f"800 vertices A = 1e-9 (paper's dt)={B / 'timescales_tb_800_a1e-9.json'}",
                     f"3230 vertices A = 1e-3 (paper's dt)={B / 'timescales_tb_3230.json'}",
+                    f"3230 vertices A = 1e-7 (paper's dt)={B / 'timescales_tb_3230_a1e-7.json'}",
                     f"800 vertices, no noise (paper's dt)={B / 'timescales_tb_800_sphere.json'}",
                     f"3230 vertices, no noise (paper's dt)={B / 'timescales_tb_3230_sphere.json'}"])
 
@@ -118,11 +121,25 @@ def main() -> None:
             {"gamma": g, "t_b_coarse": coarse[g]["t_b"], "t_b_fine": fine[g]["t_b"],
              "sigma_max_delta_t_b": coarse[g]["sigma_max"] * (fine[g]["t_b"] - coarse[g]["t_b"])}
             for g in sorted(set(coarse) & set(fine))]}
+    # how far each amplitude leads its mesh's own seed: sigma_max * [t_b(no noise) - t_b(A)]
+    # e-foldings (the imposed noise sets t_b where this is >~ 2)
+    lead = []
+    for label, t in tables.items():
+        if " A = " not in label:
+            continue
+        mesh = label.split(" A =")[0]
+        quiet_same = [q for q_label, q in quiet if q_label.split(",")[0] == mesh]
+        if quiet_same:
+            noisy = {r["gamma"]: r for r in t["runs"] if r.get("t_b")}
+            lead.append({"sweep": label, "rows": [
+                {"gamma": g, "sigma_max_lead": noisy[g]["sigma_max"]
+                 * (quiet_same[0][g]["t_b"] - noisy[g]["t_b"])}
+                for g in sorted(set(noisy) & set(quiet_same[0]))]})
     fig.tight_layout()
     args.figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.figure, dpi=150)
     out = {"sweeps": dict(sweeps), "amplitudes": amps, "pairs": pairs,
-           "prediction": prediction, "mesh_seed": seeds,
+           "prediction": prediction, "mesh_seed": seeds, "noise_lead_over_seed": lead,
            "fits": {label: table["fits"]["t_b"] for label, table in tables.items()}}
     args.json.write_text(json.dumps(out, indent=2) + "\n")
     print(json.dumps(out, indent=1))
