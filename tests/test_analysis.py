@@ -320,3 +320,5 @@ def test_surface_neck_does_not_depend_on_the_mesh(rn):
             assert out["r_neck"] < out["r_mouth"] < rn + 0.12
             found.append(out["r_neck"])
         assert abs(found[0] - found[1]) < 0.1 * hbar, (h, found)
+    with pytest.raises(ValueError, match="method must be"):
+        analysis.neck_radius(v, f, method="rim")
