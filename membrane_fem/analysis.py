@@ -320,7 +320,8 @@ def neck_radius(x: np.ndarray, cells: np.ndarray | None = None, *,
 def flat_surface(x: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The flat triangulation through all nodes of a mesh: the four sub-triangles of each P2
     cell (m, 6), or the triangles themselves (m, 3); returned as compact (V, F), unused nodes
-    dropped. It lies within O(h^3) of the curved P2 surface."""
+    dropped. Its chord error to the curved P2 surface is O(h^2), a quarter of the corner
+    triangles'."""
     from membrane_fem.remesh import split_p2
 
     cells = np.asarray(cells)
