@@ -396,14 +396,21 @@ def _line_hits(V: np.ndarray, F: np.ndarray, origin: np.ndarray, a: np.ndarray) 
     return s[ok & (u >= 0) & (v >= 0) & (u + v <= 1)]
 
 
-def surface_rim(V: np.ndarray, F: np.ndarray, c: np.ndarray, *,
+def surface_rim(x: np.ndarray, cells: np.ndarray, *,
                 planarity: float = 0.35) -> tuple[np.ndarray, np.ndarray, float] | None:
-    """The rim of an invagination on the triangulation (V, F) (:func:`flat_surface`): the
-    longest piece of :func:`rim_curve` about c (the volume centroid), with its centre and plane
-    by length-weighted least squares. Returns the centre, the plane's unit normal oriented away
+    """The rim of an invagination, measured on the surface (:func:`flat_surface`): the longest
+    piece of :func:`rim_curve` about the volume centroid c, with its centre and plane by
+    length-weighted least squares. Returns the centre, the plane's unit normal oriented away
     from c (toward the open end: the axis) and the piece's mean radius about that axis; None if
     there is no piece of at least six segments, or it is not near-planar (sqrt of the least /
     largest eigenvalue of its second moments above ``planarity``: a wrinkle, not a rim)."""
+    V, F = flat_surface(x, cells)
+    return _rim_of(V, F, volume_centroid(V, F), planarity)
+
+
+def _rim_of(V: np.ndarray, F: np.ndarray, c: np.ndarray,
+            planarity: float) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """:func:`surface_rim` on the triangulation (V, F) about c."""
     pieces = rim_curve(V, F, c)
     if not pieces or len(pieces[0]) < 6:
         return None
@@ -424,7 +431,7 @@ def _neck_on_surface(x: np.ndarray, cells: np.ndarray, *, planarity: float = 0.3
                      samples_per_h: int = 10) -> dict[str, float] | None:
     """The ``"surface"`` method of :func:`neck_radius`.
 
-    1. The rim, its centre and the axis a (:func:`surface_rim`, about the volume centroid c).
+    1. The rim, its centre and the axis a (:func:`surface_rim`).
     2. d(s), the distance from the point centre + s a to the surface, is sampled every
        h / ``samples_per_h`` (h the mean edge of the flat triangulation) between the axis's
        nearest crossings of the surface on either side of the rim's plane.
@@ -440,7 +447,7 @@ def _neck_on_surface(x: np.ndarray, cells: np.ndarray, *, planarity: float = 0.3
 
     V, F = flat_surface(x, cells)
     c = volume_centroid(V, F)
-    found = surface_rim(V, F, c, planarity=planarity)
+    found = _rim_of(V, F, c, planarity)
     if found is None:
         return None
     centre, a, r_rim = found
@@ -454,9 +461,18 @@ def _neck_on_surface(x: np.ndarray, cells: np.ndarray, *, planarity: float = 0.3
     n = int(np.clip(np.ceil((s_out - s_in) * samples_per_h / h), 20, 5000))
     s = np.linspace(s_in, s_out, n + 1)
 
+    if hasattr(gpytoolbox, "squared_distance_precompute"):  # one AABB tree for every query
+        tree = gpytoolbox.squared_distance_precompute(V, F.astype(np.int32))
+
+        def dist(points: np.ndarray) -> np.ndarray:
+            return np.sqrt(np.asarray(tree.squared_distance(points)[0], dtype=float).ravel())
+    else:
+        def dist(points: np.ndarray) -> np.ndarray:
+            d2 = gpytoolbox.squared_distance(points, V, F=F, use_cpp=True)[0]
+            return np.sqrt(np.asarray(d2, dtype=float))
+
     def dist_from(origin: np.ndarray, ss: np.ndarray) -> np.ndarray:
-        d2, _, _ = gpytoolbox.squared_distance(origin + np.outer(ss, a), V, F=F, use_cpp=True)
-        return np.sqrt(np.asarray(d2, dtype=float))
+        return dist(origin + np.outer(ss, a))
 
     d = dist_from(centre, s)
     i = int(np.argmin(np.abs(s)))
@@ -488,14 +504,12 @@ def _neck_on_surface(x: np.ndarray, cells: np.ndarray, *, planarity: float = 0.3
         width = 0.5 * float(dd.min())
         for _ in range(3):  # across: each pass narrows the square 4-fold
             trial = point + width * (np.outer(gu, u) + np.outer(gv, v))
-            d2, _, _ = gpytoolbox.squared_distance(trial, V, F=F, use_cpp=True)
-            point = trial[int(np.argmax(d2))]
+            point = trial[int(np.argmax(dist(trial)))]
             width *= 0.25
         shift = ((point - centre) @ a)
         origin = point - shift * a
         lo, hi = shift - 2.0 * h / samples_per_h, shift + 2.0 * h / samples_per_h
-    d2, _, _ = gpytoolbox.squared_distance(point[None], V, F=F, use_cpp=True)
-    return {"r_neck": float(np.sqrt(d2[0])), "z_neck": z_rim + float((point - centre) @ a),
+    return {"r_neck": float(dist(point[None])[0]), "z_neck": z_rim + float((point - centre) @ a),
             "r_mouth": r_rim}
 
 

@@ -123,9 +123,8 @@ def main() -> None:
         last = sorted((folder / "frames").glob("[0-9]*.npz"))[-1]  # by a plane through the rim axis
         with np.load(last) as d:
             x, cells, t_last = d["x"], d["cells"], float(d["t"])
-        found = (analysis.surface_rim(*(vf := analysis.flat_surface(x, cells)),
-                                      analysis.volume_centroid(*vf))
-                 if args.neck_method == "surface" else analysis.rim(x, cells))
+        found = (analysis.surface_rim(x, cells) if args.neck_method == "surface"
+                 else analysis.rim(x, cells))
         c, a = (found[0], found[1]) if found else analysis.symmetry_axis(x)
         e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
         e1 /= np.linalg.norm(e1)
