@@ -602,10 +602,16 @@ def cup_time(necks: dict[str, np.ndarray], t_b: float | None, *,
 
 
 def folding_time(necks: dict[str, np.ndarray], *, resolution: float = 1.0,
-                 after: float | None = None, narrowing: int = 3) -> float | None:
+                 after: float | None = None, narrowing: int = 3,
+                 interpolate: bool = False) -> float | None:
     """t_f: the first frame time after ``after`` at which the neck radius is at most
     ``resolution`` times the mesh resolution h, and has not widened over the last ``narrowing``
     frames (all with a neck). None: not reached in the run.
+
+    ``interpolate``: instead of that frame's time, the time at which r_neck - resolution h
+    crosses zero on the line through that frame and the one before it. A frame interval is
+    ``output.every`` steps, which under error control can be 4% of t_f (docs/analysis.md);
+    the crossing is known to the neck's curvature in time over one interval.
 
     ``after`` is the end of smoothing (``scripts/sweep.py collect`` passes t_cup, else t_s, else
     t_b): the folding regime comes after it, and a wrinkled collapse can show a short-lived
@@ -617,5 +623,8 @@ def folding_time(necks: dict[str, np.ndarray], *, resolution: float = 1.0,
             continue
         last = r[max(0, k - narrowing + 1): k + 1]
         if len(last) == narrowing and np.all(np.isfinite(last)) and np.all(np.diff(last) <= 0):
-            return float(t[k])
+            if not interpolate or k == 0:
+                return float(t[k])
+            g0, g1 = r[k - 1] - resolution * h[k - 1], r[k] - resolution * h[k]
+            return float(t[k] if g0 <= g1 else t[k - 1] + (t[k] - t[k - 1]) * g0 / (g0 - g1))
     return None

@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
 RESUMABLE = ("time.t_end", "time.max_steps", "time.stop_at_neck", "time.tolerance", "time.dt",
              "time.dt_min",
              "mesh.remesh_quality", "mesh.remesh_edge", "mesh.redistribute",
-             "mesh.redistribute_strength")
+             "mesh.redistribute_strength", "mesh.redistribute_energy")
 
 
 def _resume(args, comm):

@@ -207,8 +207,12 @@ class Simulation:
             self.redistribution = TangentialRedistribution(
                 self.mesh, strength=scene["mesh.redistribute_strength"])
             self.columns.append("redistribution_move")
+            if scene["mesh.redistribute_energy"]:
+                self.columns.append("redistribution_dE_b")
         self.redistribution_move = 0.0
+        self.redistribution_dEb = 0.0
         self.redistribution_rejected = 0
+        self.redistribution_undone = 0
         # the remesh target is fixed once, from the mesh the run started with
         self.remesh_h = float(scene["mesh.remesh_edge"]) or (
             float(resume["remesh_h"]) if resume is not None and "remesh_h" in resume
@@ -500,7 +504,7 @@ class Simulation:
         self.mesh.geometry.x[:] = x_prev
         return ninv
 
-    def redistribute(self, x_step: np.ndarray) -> None:
+    def redistribute(self, x_step: np.ndarray, dissipated: float) -> None:
         """Step 6: one tangential redistribution pass (kept only if no element inverts).
 
         With fixed steps a pass applies ``mesh.redistribute_strength`` (omega) of its
@@ -513,8 +517,15 @@ class Simulation:
         step's largest node displacement (``x_step``: the nodes before the step): the mesh is
         corrected per unit of the flow's displacement, which is what distorts it. A step that
         moves nothing skips the pass.
+
+        A tangential motion leaves every energy of the continuous surface unchanged, so what a
+        pass changes in E_b is discretisation error moved about (docs/robustness.md, "An energy
+        gate"). With ``mesh.redistribute_energy`` = eta > 0 a pass with |Delta E_b| > eta
+        ``dissipated`` (D^n dt of the step just taken) is undone; the pass's Delta E_b is
+        written as ``redistribution_dE_b`` whether kept or not (0 where no pass was made).
         """
         self.redistribution_move = 0.0
+        self.redistribution_dEb = 0.0
         if self.redistribution is None:
             return
         tick = time.perf_counter()
@@ -527,6 +538,9 @@ class Simulation:
             fraction = min(1.0, move / self.scene["time.max_move"])
             if fraction <= 0.0:
                 return
+        eta = self.scene["mesh.redistribute_energy"]
+        if eta:
+            e_before = self.bending_energy()
         res = self.redistribution.apply(fraction=fraction)
         # this happens in tight folds (docs/robustness.md: Gamma = 1, 800 vertices, t > 0.47)
         if self.inversion.count():
@@ -534,7 +548,18 @@ class Simulation:
             self.redistribution_rejected += 1
         else:
             self.redistribution_move = res.max_move
+            if eta:
+                self.redistribution_dEb = self.bending_energy() - e_before
+                if abs(self.redistribution_dEb) > eta * dissipated:
+                    self.mesh.geometry.x[:] = x_prev
+                    self.redistribution_move = 0.0
+                    self.redistribution_undone += 1
         self.solver.timings["redistribute"] += time.perf_counter() - tick
+
+    def bending_energy(self) -> float:
+        """E_b of the current geometry (its curvature update is reused by the next solve)."""
+        self.solver.update_curvature()
+        return self.solver.scalar(self.solver.Eb_form)
 
     def observe(self, step: int, t: float, dt: float) -> dict[str, float]:
         s = self.solver
@@ -554,6 +579,8 @@ class Simulation:
                     "min_quality": min_quality(self.mesh), "max_speed": self.max_speed()})
         if self.redistribution is not None:
             row["redistribution_move"] = self.redistribution_move
+            if self.scene["mesh.redistribute_energy"]:
+                row["redistribution_dE_b"] = self.redistribution_dEb
         if row["min_quality"] < QUALITY_WARNING and not self._quality_warned:
             log.warning("step %d (t = %.6g): minimum element quality %.3f is below %.2g%s", step,
                         t, row["min_quality"], QUALITY_WARNING,
@@ -738,7 +765,7 @@ class Simulation:
                     raise RunFailure(step + 1, t + dt,
                                      f"{ninv} inverted element(s) after the update; try a "
                                      "smaller time.dt or a finer mesh", mesh_failure=True)
-                self.redistribute(x_prev)
+                self.redistribute(x_prev, row["D"] * dt)
                 step += 1
                 # t^n = n dt exactly while the nominal step is used (no round-off drift)
                 t = step * self.dt if dt == self.dt and t == (step - 1) * self.dt else t + dt
@@ -788,6 +815,7 @@ class Simulation:
                           rows=writer.nrows, solves=self.solves,
                           max_self_intersections=self.max_intersections,
                           redistribution_rejected=self.redistribution_rejected,
+                          redistribution_undone=self.redistribution_undone,
                           extrapolation_rejected=self.extrapolation_rejected,
                           steps_rejected=self.steps_rejected,
                           steps_unresolved=self.steps_unresolved,

@@ -54,6 +54,10 @@ KEYS: dict[str, Key] = {
                                       "a number in (0, 1]",
                                       doc="fraction of the vertex smoothing correction applied "
                                           "per step"),
+    "mesh.redistribute_energy": Key(float, 0.0, _finite_nonneg, "a finite number >= 0",
+                                    doc="undo a redistribution pass that changes E_b by more "
+                                        "than this fraction of the step's dissipated energy "
+                                        "D dt; 0: every pass is kept"),
     "mesh.remesh_quality": Key(float, 0.0, lambda q: math.isfinite(q) and 0.0 <= q <= 0.6,
                                "a number in [0, 0.6]",
                                doc="remesh the shape (new connectivity, membrane_fem/remesh.py) "

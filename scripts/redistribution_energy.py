@@ -52,7 +52,7 @@ def main() -> None:
         x_step = sim.mesh.geometry.x.copy()
         sim.advance(step, t, dt)
         e1 = energies()
-        sim.redistribute(x_step)
+        sim.redistribute(x_step, dissipated=float("inf"))  # measure every pass: no gate
         e2 = energies()
         flow += e1 - e0
         passes += e2 - e1

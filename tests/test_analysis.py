@@ -165,6 +165,11 @@ def test_neck_series_and_folding_time(tmp_path):
     assert analysis.folding_time(fake, resolution=0.5) == pytest.approx(0.3)
     assert analysis.folding_time(fake, resolution=0.1) is None
     assert analysis.folding_time(fake, after=0.25) == pytest.approx(0.3)
+    # between the frames: r - h = 0.05 at t = 0.1 and -0.05 at t = 0.2 cross at 0.15
+    assert analysis.folding_time(fake, interpolate=True) == pytest.approx(0.15, abs=0.01)
+    lin = {"t": np.arange(5) * 0.1, "r_neck": 0.4 - np.arange(5) * 0.1, "h": np.full(5, 0.15)}
+    assert analysis.folding_time(lin, interpolate=True) == pytest.approx(0.25)
+    assert analysis.folding_time(lin) == pytest.approx(0.3)
     # a one-frame narrow "neck" between dents (a wrinkled collapse) is not the end of folding
     blip = {"t": np.arange(6) * 0.1, "r_neck": np.array([0.6, 0.05, 0.5, 0.3, 0.2, 0.1]),
             "h": np.full(6, 0.15)}

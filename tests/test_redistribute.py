@@ -117,3 +117,51 @@ def test_growth_rate_unchanged():
     lag = mode_rate(4, 1.0, 4e-4, 412, 20, 3, amplitude=1e-3)
     ale = mode_rate(4, 1.0, 4e-4, 412, 20, 3, amplitude=1e-3, redistribute=True)
     assert abs(ale / lag - 1) < 5e-3, (lag, ale, float(growth_rate_theory(4, 1.0)))
+
+
+def _gated(eta: float | None, steps: int = 8):
+    """Gamma = 1, l = 4 growth on 412 vertices: rows and the simulation, with passes gated by
+    ``mesh.redistribute_energy = eta`` (None: no redistribution)."""
+    from membrane_fem import scene as sc
+    from membrane_fem.run import Simulation
+
+    mesh = {"vertices": 412, "redistribute": eta is not None,
+            "redistribute_energy": eta or 0.0}
+    s = sc.load({"gamma": 1.0, "initial": {"kind": "mode", "l": 4, "amplitude": 0.05},
+                 "time": {"dt": 4e-4, "t_end": 4e-4 * steps}, "output": {"shapes": False},
+                 "mesh": mesh})
+    sim = Simulation(s)
+    return sim.run(None, progress=False), sim
+
+
+def test_energy_gate_undoes_the_passes_that_move_e_b():
+    """mesh.redistribute_energy: a pass with |dE_b| > eta D dt is undone, the others kept.
+
+    eta = 1e9 keeps every pass and reproduces the ungated run; a tiny eta undoes every pass and
+    reproduces the Lagrangian run. On this near-sphere every pass changes E_b by less than 1% of
+    the step's dissipated energy, so the gate of the folding runs (docs/robustness.md, "An
+    energy gate") keeps them all. At an eta among the measured ratios each pass is kept exactly
+    when it is within the bound.
+    """
+    always, _ = _gated(0.0)
+    lagrange, _ = _gated(None)
+    logged, sim_all = _gated(1e9)
+    assert sim_all.redistribution_undone == 0
+    eb = lambda rows: np.array([r["E_b"] for r in rows])  # noqa: E731
+    np.testing.assert_allclose(eb(logged), eb(always), rtol=0, atol=1e-12)
+    assert np.abs(eb(always) - eb(lagrange)).max() > 1e-6  # the passes do change E_b
+
+    def ratios(rows):  # row n + 1 carries the pass after step n, against D^n dt of step n
+        return np.array([abs(b["redistribution_dE_b"]) / (a["D"] * a["dt"])
+                         for a, b in zip(rows[:-1], rows[1:], strict=True)])
+
+    assert np.all(ratios(logged) > 0) and ratios(logged).max() < 1e-2, ratios(logged)
+    none, sim_none = _gated(1e-30)
+    assert sim_none.redistribution_undone == len(none) - 1
+    np.testing.assert_allclose(eb(none), eb(lagrange), rtol=0, atol=1e-12)
+    assert all(r["redistribution_move"] == 0 for r in none)
+    eta = float(np.median(ratios(none)))
+    some, _ = _gated(eta)
+    kept = list(ratios(some) <= eta)
+    moved = [b["redistribution_move"] > 0 for b in some[1:]]
+    assert kept == moved, (kept, moved)
