@@ -149,33 +149,64 @@ def _lift(points: np.ndarray, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
     return np.einsum("pd,pdk->pk", p2_basis(rs[:, 0], rs[:, 1]), x[cells[cell]])
 
 
+#: Target edge lengths tried, as multiples of h, until a remesh needs no straight edge (the
+#: first with the fewest otherwise). A straight P2 edge is a kink in the new surface: measured
+#: on the Gamma = 1 folding run (412 vertices, docs/robustness.md, "Remeshing a closing neck"),
+#: remeshes with 3-6 straight edges raised E_b by 4.4-8.3, those without by 1.3-2.9.
+H_SCALES = (1.0, 0.97, 1.03, 0.94, 1.06)
+
+
 def remesh(x: np.ndarray, cells: np.ndarray, *, h: float | None = None,
-           iterations: int = 10) -> RemeshResult:
+           iterations: int = 10, scales: tuple[float, ...] = H_SCALES) -> RemeshResult:
     """A new P2 mesh of the curved surface (x, cells), with edges near ``h``.
+
+    Where the surface bends on the scale of a cell, a lifted edge node can fold its cell over,
+    and that edge is left straight (a kink). The remesh is then tried again at the target edge
+    lengths ``scales`` x h, in turn, until one needs no straight edge; if none does, the first
+    with the fewest is kept (``RemeshResult.h`` is the length used).
 
     Args:
         x: Node coordinates (all P2 nodes), shape (n, 3).
         cells: Basix P2 connectivity, shape (m, 6), outward oriented.
         h: Target edge length; default the equilateral edge for the current area and vertex count.
         iterations: Botsch-Kobbelt iterations.
+        scales: Multiples of h to try (``(1.0,)``: h only).
 
     Raises:
         MeshError: If the new mesh is not a closed, consistently outward-oriented surface.
     """
-    import gpytoolbox
-
     x = np.asarray(x, dtype=np.float64)
     cells = np.asarray(cells, dtype=np.int64)
     if cells.ndim != 2 or cells.shape[1] != 6:
         raise MeshError(f"remeshing needs a P2 mesh (m, 6) cells, got shape {cells.shape}")
+    if h is None:
+        h = equilateral_edge(area_volume(x, cells)[0], len(np.unique(cells[:, :3])))
+    if not (np.isfinite(h) and h > 0):
+        raise MeshError(f"remesh target edge length must be positive, got {h!r}")
+    best, error = None, None
+    for s in scales:
+        try:
+            r = _remesh_once(x, cells, h * s, iterations)
+        except MeshError as e:  # kept if no length gives a valid mesh
+            error = error or e
+            continue
+        if best is None or r.straightened < best.straightened:
+            best = r
+        if r.straightened == 0:
+            break
+    if best is None:
+        raise error
+    return best
+
+
+def _remesh_once(x: np.ndarray, cells: np.ndarray, h: float, iterations: int) -> RemeshResult:
+    """:func:`remesh` at one target edge length."""
+    import gpytoolbox
+
     verts, tris = np.unique(cells[:, :3], return_inverse=True)
     tris = tris.reshape(-1, 3)
     xv = x[verts]
     area0, volume0 = area_volume(x, cells)
-    if h is None:
-        h = equilateral_edge(area0, len(verts))
-    if not (np.isfinite(h) and h > 0):
-        raise MeshError(f"remesh target edge length must be positive, got {h!r}")
     # the flat triangulation through all P2 nodes follows the curved cells far more closely
     # than the corner triangles, which fold over where a cell bends strongly
     used, sub = np.unique(split_p2(cells), return_inverse=True)

@@ -14,7 +14,7 @@ from test_cli import _cli, _rows
 from test_mpi import _mpiexec
 
 from membrane_fem.remesh import area_volume, inverted, remesh, remesh_checkpoint, split_p2
-from meshes.check import check_closed_oriented
+from meshes.check import MeshError, check_closed_oriented
 from meshes.sphere import sphere_arrays
 
 AXES = np.array([1.0, 0.8, 0.6])  # an ellipsoid: curvature varies over the surface
@@ -145,3 +145,37 @@ def test_inversion_test_matches_the_runs_and_sees_a_folded_cell():
     x = x.copy()
     x[c[3]] = x[c[0]] + 1.5 * (x[c[0]] - 0.5 * (x[c[1]] + x[c[2]]))  # edge 12's node beyond 0
     assert inverted(x, cells)[0]
+
+
+def test_remesh_tries_other_edge_lengths_until_no_edge_is_straight(monkeypatch):
+    """A straight P2 edge is a kink: remesh retries at the H_SCALES lengths until one needs none,
+    else keeps the first with the fewest; a length that fails is skipped."""
+    import dataclasses
+
+    from membrane_fem import remesh as rm
+
+    x, cells = sphere_arrays(412, 2)
+    real = rm._remesh_once(x, cells, 0.2, 10)
+    calls = []
+
+    def fake(counts):
+        def once(x, cells, h, iterations):
+            calls.append(round(h / 0.2, 2))
+            n = counts[len(calls) - 1]
+            if n is None:
+                raise MeshError("not closed")
+            return dataclasses.replace(real, h=h, straightened=n)
+        return once
+
+    monkeypatch.setattr(rm, "_remesh_once", fake([3, None, 0, 2, 0]))
+    r = rm.remesh(x, cells, h=0.2)
+    assert (r.straightened, calls) == (0, [1.0, 0.97, 1.03])
+    assert r.h == pytest.approx(0.206)
+    calls.clear()
+    monkeypatch.setattr(rm, "_remesh_once", fake([3, 2, 5, 2, 4]))
+    r = rm.remesh(x, cells, h=0.2)
+    assert (r.straightened, r.h, len(calls)) == (2, pytest.approx(0.194), 5)
+    calls.clear()
+    monkeypatch.setattr(rm, "_remesh_once", fake([None] * 5))
+    with pytest.raises(MeshError, match="not closed"):
+        rm.remesh(x, cells, h=0.2)
