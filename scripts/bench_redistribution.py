@@ -22,7 +22,7 @@ last row (t_f for a run stopped by ``time.stop_at_neck``), from ``timeseries.csv
 
 Usage:
     ./mf python scripts/bench_redistribution.py always=results/a gated=results/b
-        [--t0 0.675] [--json docs/benchmarks/bench_redistribution.json]
+        [--t0 0.675] [--json docs/benchmarks/bench_redistribution.json] [--figure FILE.png]
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ import numpy as np
 from membrane_fem import analysis
 
 
-def compare(folder: Path, t0: float | None) -> dict[str, float | int | str | bool | None]:
+def compare(folder: Path, t0: float | None) -> tuple[dict, dict[str, np.ndarray]]:
+    """The summary of one run over the window, and its series for the figure."""
     ts = analysis.read_timeseries(folder)
     t = ts["t"]
     sel = np.ones(len(t), bool) if t0 is None else t >= t0 - 1e-12
@@ -65,6 +66,10 @@ def compare(folder: Path, t0: float | None) -> dict[str, float | int | str | boo
     row_jump = np.diff(eb) - 0.5 * (rate[1:] + rate[:-1]) * w
     at_segments = [float(row_jump[k]) for s0, _ in begun
                    for k in np.flatnonzero(steps[:-1] == s0)]
+    t_e, e_b = t[sel], ts["E_b"][sel]
+    series = {"t": t_e, "step": steps - steps[0], "neck_t": necks["t"], "neck": necks["r_neck"],
+              "h": necks["h"], "jump_b": (e_b - e_b[0]) - np.concatenate(
+                  [[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * w)])}
     return {
         "folder": str(folder), "t0": float(t[sel][0]), "t_last": float(t[sel][-1]),
         "stopped_at_neck": bool(status.get("stopped_at_neck", False)),
@@ -84,7 +89,7 @@ def compare(folder: Path, t0: float | None) -> dict[str, float | int | str | boo
         "int_abs_residual_over_int_D": float(
             np.sum(0.5 * (np.abs(res[1:]) + np.abs(res[:-1])) * w)
             / np.sum(0.5 * (d[1:] + d[:-1]) * w)),
-    }
+    }, series
 
 
 def main() -> None:
@@ -92,13 +97,16 @@ def main() -> None:
     p.add_argument("runs", nargs="+", help="LABEL=FOLDER")
     p.add_argument("--t0", type=float, default=None, help="start of the window (default: 0)")
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--figure", type=Path, default=None,
+                   help="neck radius, steps and E_b beyond its rate against t, per run")
     args = p.parse_args()
     out: dict[str, dict] = {}
+    series: dict[str, dict[str, np.ndarray]] = {}
     for item in args.runs:
         label, sep, folder = item.partition("=")
         if not sep:
             p.error(f"expected LABEL=FOLDER, got {item!r}")
-        out[label] = compare(Path(folder), args.t0)
+        out[label], series[label] = compare(Path(folder), args.t0)
     cols = ("t_f", "t_f_interpolated", "steps", "dt_median", "passes_kept", "passes_undone",
             "min_quality", "jump_b", "jump_b_elsewhere", "unaccounted_fraction",
             "max_residual_over_max_D", "int_abs_residual_over_int_D")
@@ -111,6 +119,36 @@ def main() -> None:
         doc = {"command": "./mf python scripts/bench_redistribution.py " + " ".join(args.runs)
                + (f" --t0 {args.t0}" if args.t0 is not None else ""), "runs": out}
         args.json.write_text(json.dumps(doc, indent=2) + "\n")
+    if args.figure:
+        figure(series, out, args.t0, args.figure)
+
+
+def figure(series: dict[str, dict[str, np.ndarray]], out: dict[str, dict], t0: float | None,
+           path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4.2), constrained_layout=True)
+    for label, s in series.items():
+        keep = s["neck_t"] >= (t0 if t0 is not None else 0.0) - 1e-12
+        line, = ax[0].plot(s["neck_t"][keep], s["neck"][keep], label=label)
+        tf = out[label]["t_f_interpolated"]
+        if tf is not None:
+            ax[0].axvline(tf, color=line.get_color(), lw=0.6, ls=":")
+        ax[1].semilogy(s["t"][1:], s["step"][1:], color=line.get_color(), label=label)
+        ax[2].plot(s["t"], s["jump_b"], color=line.get_color(), label=label)
+    h = np.nanmean(np.concatenate([s["h"] for s in series.values()]))
+    ax[0].axhline(h, color="k", lw=0.6, ls="--", label=f"h̄ ≈ {h:.3f}")
+    ax[0].set(xlabel="t", ylabel="neck radius (surface detector)",
+              title="neck; dotted: t_f (interpolated)")
+    ax[1].set(xlabel="t", ylabel="steps taken", title="cost")
+    ax[2].set(xlabel="t", ylabel="E_b change − ∫Ė_b dt",
+              title="energy not accounted for by E_b's rate")
+    ax[0].legend(fontsize=8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
 
 
 if __name__ == "__main__":
