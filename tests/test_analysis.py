@@ -157,6 +157,11 @@ def test_neck_series_and_folding_time(tmp_path):
         np.savez(frames / f"{k:04d}.npz", x=x, cells=cells, t=0.1 * k, step=k)
     necks = analysis.neck_series(tmp_path)
     assert np.allclose(necks["t"], [0.0, 0.1, 0.2, 0.3])
+    (tmp_path / "frames.csv").write_text("frame,step,t,self_intersections,shapes_file\n"
+                                         + "".join(f"{k},{k},{0.1 * k},0,shapes.bp\n"
+                                                   for k in range(3)))
+    assert np.allclose(analysis.neck_series(tmp_path)["t"], [0.0, 0.1, 0.2])  # listed only
+    (tmp_path / "frames.csv").unlink()
     assert np.allclose(necks["r_neck"], radii, atol=0.015)
     assert np.all(necks["h"] > 0)
     assert np.all(necks["spread"] < 1e-12)  # surfaces of revolution
