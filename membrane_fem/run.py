@@ -520,9 +520,10 @@ class Simulation:
 
         A tangential motion leaves every energy of the continuous surface unchanged, so what a
         pass changes in E_b is discretisation error moved about (docs/robustness.md, "An energy
-        gate"). With ``mesh.redistribute_energy`` = eta > 0 a pass with |Delta E_b| > eta
-        ``dissipated`` (D^n dt of the step just taken) is undone; the pass's Delta E_b is
-        written as ``redistribution_dE_b`` whether kept or not (0 where no pass was made).
+        gate for redistribution"). With ``mesh.redistribute_energy`` = eta > 0 a pass with
+        |Delta E_b| > eta ``dissipated`` (D^n dt of the step just taken) is undone; the pass's
+        Delta E_b is written as ``redistribution_dE_b`` whether kept or not (0 where no pass
+        was made).
         """
         self.redistribution_move = 0.0
         self.redistribution_dEb = 0.0
