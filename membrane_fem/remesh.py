@@ -196,11 +196,13 @@ def remesh(x: np.ndarray, cells: np.ndarray, *, h: float | None = None,
             break
     if best is None:
         raise error
-    return best
+    # the intersection counts (the costliest checks) once, for the mesh kept
+    return dataclasses.replace(best, intersections_before=len(self_intersections(x, cells)),
+                               intersections_after=len(self_intersections(best.x, best.cells)))
 
 
 def _remesh_once(x: np.ndarray, cells: np.ndarray, h: float, iterations: int) -> RemeshResult:
-    """:func:`remesh` at one target edge length."""
+    """:func:`remesh` at one target edge length (without the intersection counts)."""
     import gpytoolbox
 
     verts, tris = np.unique(cells[:, :3], return_inverse=True)
@@ -247,9 +249,7 @@ def _remesh_once(x: np.ndarray, cells: np.ndarray, h: float, iterations: int) ->
         straightened=int(straight.sum()),
         quality_before=float(_quality(xv, tris).min()),
         quality_after=float(_quality(v_new, f1).min()),
-        area_before=area0, area_after=area1, volume_before=volume0, volume_after=volume1,
-        intersections_before=len(self_intersections(x, cells)),
-        intersections_after=len(self_intersections(x_new, cells_new)))
+        area_before=area0, area_after=area1, volume_before=volume0, volume_after=volume1)
 
 
 def remesh_checkpoint(folder, comm, *, h: float | None = None,
