@@ -41,7 +41,10 @@ def area(dx) -> ufl.Form:
 
 
 def volume(mesh, dx) -> ufl.Form:
-    """Enclosed volume V = (1/3) int X . n dA (divergence theorem; exact for the discrete surface)."""
+    """Enclosed volume V = (1/3) int X . n dA.
+
+    By the divergence theorem; exact for the discrete surface.
+    """
     X = ufl.SpatialCoordinate(mesh)
     return ufl.dot(X, normal(mesh)) / 3.0 * dx
 

@@ -36,12 +36,12 @@ def main(argv: list[str] | None = None) -> int:
     _backend.init_petsc(["membrane-fem", *petsc_args])  # PETSc options, e.g. -mf_stokes_ksp_view
     from mpi4py import MPI
 
-    from meshes.check import MeshError
     from membrane_fem import scene as sc
+    from membrane_fem.checkpoint import CheckpointError
     from membrane_fem.log import get_logger
     from membrane_fem.output import OutputError, prepare_folder
-    from membrane_fem.checkpoint import CheckpointError
     from membrane_fem.run import RunFailure, Simulation, run_scene
+    from meshes.check import MeshError
 
     log = get_logger()
     comm = MPI.COMM_WORLD

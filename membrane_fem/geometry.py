@@ -15,7 +15,8 @@ _backend.require_dolfinx()
 
 import basix
 import basix.ufl
-from dolfinx import fem, mesh as dmesh
+from dolfinx import fem
+from dolfinx import mesh as dmesh
 
 
 def create_surface_mesh(comm: MPI.Comm, x: np.ndarray | None, cells: np.ndarray | None,

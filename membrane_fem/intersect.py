@@ -55,7 +55,7 @@ def self_intersections(x: np.ndarray, cells: np.ndarray, *, limit: int = 0) -> n
             share |= ti[:, a] == tj[:, b]
     i, j = i[~share], j[~share]
     hits = []
-    for a, b in zip(i.tolist(), j.tolist()):
+    for a, b in zip(i.tolist(), j.tolist(), strict=True):
         P, Q = p[a], p[b]
         if igl.tri_tri_overlap_test_3d(P[0:1], P[1:2], P[2:3], Q[0:1], Q[1:2], Q[2:3]):
             hits.append((a, b))

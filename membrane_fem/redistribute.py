@@ -31,6 +31,8 @@ from mpi4py import MPI
 
 from membrane_fem import _backend  # noqa: F401
 
+# isort: split
+
 import basix
 from dolfinx import la
 

@@ -28,8 +28,8 @@ import dataclasses
 
 import numpy as np
 
-from meshes.check import MeshError, check_closed_oriented
 from membrane_fem.intersect import self_intersections
+from meshes.check import MeshError, check_closed_oriented
 
 #: Reference coordinates of the six P2 nodes (basix order: corners, then edges 12, 02, 01).
 P2_NODES = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [0.0, 0.5], [0.5, 0.0]])

@@ -30,21 +30,29 @@ from mpi4py import MPI
 
 from membrane_fem import _backend  # noqa: F401
 
+# isort: split
+
 import ufl
 from dolfinx import fem
 
-from meshes.check import MeshError
-from membrane_fem import checkpoint
+from membrane_fem import checkpoint, spectral
 from membrane_fem import contact as mcontact
-from membrane_fem import spectral
-from membrane_fem.geometry import (InversionCheck, create_surface_mesh, equilateral_edge,
-                                   gather_surface, geometry_order, mean_edge_length,
-                                   min_quality, owned_vertex_positions)
+from membrane_fem.geometry import (
+    InversionCheck,
+    create_surface_mesh,
+    equilateral_edge,
+    gather_surface,
+    geometry_order,
+    mean_edge_length,
+    min_quality,
+    owned_vertex_positions,
+)
 from membrane_fem.intersect import self_intersections
 from membrane_fem.log import get_logger
 from membrane_fem.output import RunOutput
 from membrane_fem.redistribute import TangentialRedistribution
 from membrane_fem.solver import MembraneSolver, SolveError
+from meshes.check import MeshError
 
 COLUMNS = ["step", "t", "dt", "area", "volume", "E_b", "E_p", "E_c", "D", "dE_b", "dE_p", "dE_c",
            "area_power", "residual", "area_drift", "min_quality", "max_speed"]

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from membrane_fem import _backend  # noqa: F401
 
+# isort: split
+
 import dolfinx.fem.petsc as fpetsc
 import ufl
 from dolfinx import fem

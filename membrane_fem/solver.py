@@ -27,6 +27,8 @@ from mpi4py import MPI
 
 from membrane_fem import _backend  # noqa: F401
 
+# isort: split
+
 import dolfinx.fem.petsc as fpetsc
 import dolfinx.la.petsc as lapetsc
 import ufl

@@ -1,7 +1,7 @@
 """Real spherical harmonics and least-squares shape spectra (numpy/scipy, MPI-reduced).
 
 Real orthonormal harmonics on the unit sphere (int Y_lm Y_l'm' dOmega = delta):
-    Y_l0 = Y_l^0,  Y_lm = sqrt(2) (-1)^m Re Y_l^m (m > 0),  Y_lm = sqrt(2) (-1)^m Im Y_l^|m| (m < 0),
+    Y_l0 = Y_l^0,  Y_lm = sqrt(2) (-1)^m Re Y_l^m (m > 0), Y_lm = sqrt(2) (-1)^m Im Y_l^|m| (m < 0),
 with the complex Y_l^m of ``scipy.special.sph_harm_y`` (theta polar, phi azimuth). A shape is the
 radius r(theta, phi) about a centre c, r = sum r_lm Y_lm; the coefficients are fitted by least
 squares on the mesh vertices, every rank contributing its owned vertices to the normal equations.

@@ -49,7 +49,8 @@ def check_closed_oriented(x: np.ndarray, tris: np.ndarray) -> None:
     key_u, count_u = np.unique(undirected, axis=0, return_counts=True)
     if np.any(count_u > 2):
         raise MeshError(
-            f"non-manifold surface: {int(np.sum(count_u > 2))} edge(s) shared by more than two faces"
+            f"non-manifold surface: {int(np.sum(count_u > 2))} edge(s) shared by more than "
+            "two faces"
         )
     if np.any(count_u == 1):
         raise MeshError(

@@ -1,4 +1,4 @@
-"""Run every bad input we know of through the CLI and write what the program says to docs/robustness.md.
+"""Run every bad input we know of through the CLI; write what it says to docs/robustness.md.
 
 Each case is run for real (a subprocess of ``membrane-fem run``); the table records the exit code
 and the first error line. The cases are those of tests/test_cli.py (scene values, meshes, output

@@ -49,7 +49,7 @@ def main() -> None:
               (r"$-\dot E_p$", -ts["dE_p"], "C2"), (r"$-\dot E_c$", -ts.get("dE_c", 0 * t), "C3"),
               ("residual", ts["residual"], "C4")]
     summary = {"run": str(args.run), **reg, "t_start_buckling_panel": summary_t0, "panels": {}}
-    for ax, name, a, b in zip(axes[0], names, edges[:-1], edges[1:]):
+    for ax, name, a, b in zip(axes[0], names, edges[:-1], edges[1:], strict=False):
         sel = (t >= a) & (t <= b)
         for label, y, color in curves:
             ax.plot(t[sel], y[sel], color=color, lw=1.2, label=label)

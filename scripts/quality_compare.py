@@ -39,7 +39,7 @@ def _series(folder: Path) -> dict[str, np.ndarray]:
 def summary(lag: dict, ale: dict) -> dict:
     t_end = min(lag["t"][-1], ale["t"][-1])
     contact = [np.flatnonzero(s.get("contact_flagged", np.zeros(1)) > 0) for s in (lag, ale)]
-    t_contact = min((s["t"][c[0]] for s, c in zip((lag, ale), contact) if len(c)),
+    t_contact = min((s["t"][c[0]] for s, c in zip((lag, ale), contact, strict=True) if len(c)),
                     default=t_end)
     sel = lag["t"] <= min(t_contact, t_end)
     eb_ale = np.interp(lag["t"][sel], ale["t"], ale["E_b"])

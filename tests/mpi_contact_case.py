@@ -44,7 +44,7 @@ def main(out: str) -> None:
         grad = np.zeros((n, 3))
         for g, v in parts:
             grad[g] = v
-        rows, cols, vals = (np.concatenate(z) for z in zip(*coo))
+        rows, cols, vals = (np.concatenate(z) for z in zip(*coo, strict=True))
         H = np.zeros((3 * n, 3 * n))
         np.add.at(H, (rows, cols), vals)
         np.savez(out, energy=res.energy, grad=grad, npoints=res.npoints,

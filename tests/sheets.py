@@ -28,10 +28,9 @@ def sheet(n: int, size: float, order: int, z: float, bend: float = 0.0,
                 if order == 1:
                     cells.append(tri)
                 else:
-                    mid = {}
                     ij = {v: np.argwhere(idx == v)[0] for v in tri}
 
-                    def edge(p, q):
+                    def edge(p, q, ij=ij):
                         r = (ij[p] + ij[q]) // 2
                         return idx[r[0], r[1]]
                     cells.append((*tri, edge(tri[1], tri[2]), edge(tri[0], tri[2]),

@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from test_cli import _cli, _rows
 from test_mpi import _mpiexec
 

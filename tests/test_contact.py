@@ -2,13 +2,11 @@
 
 import numpy as np
 import pytest
+import scipy.sparse
 from mpi4py import MPI
 
-import scipy.sparse
-
 from membrane_fem import contact as mcontact
-from membrane_fem.contact import (ContactParams, TangentPointContact, flat_sheet_pressure,
-                                  xi_for_gap)
+from membrane_fem.contact import ContactParams, TangentPointContact, flat_sheet_pressure, xi_for_gap
 from membrane_fem.geometry import create_surface_mesh
 from meshes.sphere import sphere_arrays
 from sheets import sheet, two_sheets

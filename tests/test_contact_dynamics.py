@@ -7,7 +7,6 @@ import json
 
 import numpy as np
 import pytest
-
 from test_cli import _cli, _rows
 
 SMALL = ["--set", "mesh.vertices=412", "--set", "time.t_end=0.07", "--set", "output.every=5",
@@ -74,7 +73,7 @@ def test_implicit_contact_same_before_contact_and_holds_after(implicit_run, cont
     b = _rows(imp / "timeseries.csv")
     first = next(i for i, row in enumerate(a) if row["contact_flagged"] > 0)
     same = [all(abs(x[k] - y[k]) <= 1e-10 * max(abs(x[k]), 1.0)
-                for k in ("t", "E_b", "E_c", "D", "max_speed")) for x, y in zip(a, b)]
+                for k in ("t", "E_b", "E_c", "D", "max_speed")) for x, y in zip(a, b, strict=False)]
     # facing pairs enter the cutoff (and the stiffness begins) one step before faces are flagged
     assert all(same[: first - 1]) and first > 20
     assert any(row["contact_flagged"] > 0 for row in b) and b[-1]["t"] == pytest.approx(0.05)

@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 from mpi4py import MPI
 
 from conftest import fit_slope
-from membrane_fem.geometry import (InversionCheck, create_surface_mesh, geometry_dofmap,
-                                   min_quality)
+from membrane_fem.geometry import InversionCheck, create_surface_mesh, geometry_dofmap, min_quality
 from membrane_fem.shape import shape_quantities
 from meshes.sphere import sphere_arrays
 
@@ -43,7 +41,8 @@ def test_sphere_convergence(order):
     h, errs = _errors(order)
     for key, (rate, tol, cap) in RATES[order].items():
         slope = fit_slope(h, errs[key])
-        assert abs(slope - rate) < tol, f"order {order} {key}: slope {slope:.3f}, errors {errs[key]}"
+        assert abs(slope - rate) < tol, (
+            f"order {order} {key}: slope {slope:.3f}, errors {errs[key]}")
         assert errs[key][-1] < cap, f"order {order} {key}: finest error {errs[key][-1]:.3e}"
 
 

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from test_cli import _rows
 
 ARGS = ["run", "growth", "--set", "mesh.vertices=412", "--set", "time.dt=0.001",

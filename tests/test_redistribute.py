@@ -11,8 +11,7 @@ import pytest
 from mpi4py import MPI
 
 from conftest import mode_rate
-from membrane_fem.geometry import (InversionCheck, create_surface_mesh, min_quality,
-                                   triangle_quality)
+from membrane_fem.geometry import InversionCheck, create_surface_mesh, min_quality, triangle_quality
 from membrane_fem.redistribute import TangentialRedistribution
 from membrane_fem.spectral import growth_rate_theory
 from meshes.sphere import sphere_arrays

@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from membrane_fem.spectral import (fit_coefficients, mode_index, real_sph_harm, real_ylm,
-                                   spherical_angles)
+from membrane_fem.spectral import (
+    fit_coefficients,
+    mode_index,
+    real_sph_harm,
+    real_ylm,
+    spherical_angles,
+)
 
 
 def test_recurrence_matches_scipy_to_degree_40():
