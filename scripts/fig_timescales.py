@@ -16,7 +16,7 @@ geometric mean of each.
 Usage:
     ./mf python scripts/fig_timescales.py \\
         [--tb docs/benchmarks/timescales_tb_3230_sphere.json] \\
-        [--ts docs/benchmarks/timescales_ts_800.json] [--tf docs/benchmarks/folding.json]
+        [--ts docs/benchmarks/timescales_ts_800.json] [--tf docs/benchmarks/folding_800_gate.json]
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tb", type=Path, default=B / "timescales_tb_3230_sphere.json")
     ap.add_argument("--ts", type=Path, default=B / "timescales_ts_800.json")
-    ap.add_argument("--tf", type=Path, default=B / "folding.json")
+    ap.add_argument("--tf", type=Path, default=B / "folding_800_gate.json")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "timescales.png")
     ap.add_argument("--json", type=Path, default=B / "timescales.json")
     args = ap.parse_args()
