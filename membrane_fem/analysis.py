@@ -565,19 +565,26 @@ def frame_neck(x: np.ndarray, cells: np.ndarray, *,
     return (np.nan if neck is None else neck["r_neck"]), float(edges.mean())
 
 
+def frame_files(folder: str | Path) -> list[Path]:
+    """The snapshot files ``frames/NNNN.npz`` of a run folder, in order. Where the folder has a
+    ``frames.csv``, only the frames it lists (a resume truncates it to its checkpoint; files
+    beyond it are from the run's abandoned future)."""
+    files = sorted((Path(folder) / "frames").glob("[0-9]*.npz"))
+    listed = Path(folder) / "frames.csv"
+    if listed.exists():
+        with open(listed) as f:
+            files = files[: max(sum(1 for _ in f) - 1, 0)]
+    return files
+
+
 def neck_series(folder: str | Path, frames: int | None = None, *,
                 method: str = "surface") -> dict[str, np.ndarray]:
     """Neck radius of every frame of a run (``frames/NNNN.npz``, the first ``frames`` only if
     given; ``method`` as in :func:`neck_radius`): arrays ``t``, ``r_neck`` (NaN where
     :func:`neck_radius` finds no neck), ``h``, the mean edge length of the frame's corner
-    triangles (the mesh resolution), and ``spread``. Where the folder has a ``frames.csv``,
-    only the frames it lists are read (a resume truncates it to its checkpoint; files beyond
-    it are from the run's abandoned future)."""
-    files = sorted((Path(folder) / "frames").glob("[0-9]*.npz"))[:frames]
-    listed = Path(folder) / "frames.csv"
-    if listed.exists():
-        with open(listed) as f:
-            files = files[: max(sum(1 for _ in f) - 1, 0)]
+    triangles (the mesh resolution), and ``spread``; the frames are those of
+    :func:`frame_files`."""
+    files = frame_files(folder)[:frames]
     t, r, h, spread = [], [], [], []
     for f in files:
         with np.load(f) as d:

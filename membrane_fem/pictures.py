@@ -17,8 +17,10 @@ from membrane_fem.intersect import flat_triangles
 
 
 def frame_files(run: str | Path) -> list[Path]:
-    """The frame files of a run folder, in order."""
-    files = sorted((Path(run) / "frames").glob("[0-9]*.npz"))
+    """The frame files of a run folder, in order (:func:`membrane_fem.analysis.frame_files`)."""
+    from membrane_fem.analysis import frame_files as listed
+
+    files = listed(run)
     if not files:
         raise FileNotFoundError(f"{run}: no frames/NNNN.npz (run with output.snapshots = true)")
     return files

@@ -63,7 +63,7 @@ def summarise(folder: Path, method: str = "surface") -> dict:
     t_f_loose = analysis.folding_time(necks, after=after, resolution=LOOSE)
     t_03 = closing_start(necks, t_f)
     meta = json.loads((folder / "meta.json").read_text())
-    with np.load(sorted((folder / "frames").glob("[0-9]*.npz"))[-1]) as d:
+    with np.load(analysis.frame_files(folder)[-1]) as d:
         loops = analysis.rim_loops(d["x"], d["cells"])  # 1: the paper's single-necked shape
     status = json.loads((folder / "status.json").read_text())
     ok = np.isfinite(necks["r_neck"])
@@ -120,7 +120,7 @@ def main() -> None:
     grid = fig.add_gridspec(2, len(runs), height_ratios=[1.3, 1.0])
     ax = fig.add_subplot(grid[0, :])
     for k, (r, folder) in enumerate(zip(runs, args.runs, strict=True)):  # the last frame, cut
-        last = sorted((folder / "frames").glob("[0-9]*.npz"))[-1]  # by a plane through the rim axis
+        last = analysis.frame_files(folder)[-1]  # by a plane through the rim axis
         with np.load(last) as d:
             x, cells, t_last = d["x"], d["cells"], float(d["t"])
         found = (analysis.surface_rim(x, cells) if args.neck_method == "surface"
