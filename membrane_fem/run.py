@@ -20,6 +20,7 @@ is written to the shape series and ``status.json`` names the step and the cause.
 
 from __future__ import annotations
 
+import collections
 import math
 import time
 from pathlib import Path
@@ -239,12 +240,14 @@ class Simulation:
         self.area0 = None
         self.solves = 0
 
-    def contact_load(self) -> tuple[np.ndarray, Any] | None:
+    def contact_load(self, hold: mcontact.ContactSet | None = None
+                     ) -> tuple[np.ndarray, Any] | None:
         """Step 1: the contact force on the current shape as a load, and with
-        ``contact.implicit`` its stiffness (None without contact)."""
+        ``contact.implicit`` its stiffness (None without contact); with ``hold``, of that
+        subdivision and those pairs instead of detected afresh."""
         if self.contact is None:
             return None
-        res = self.contact.evaluate()
+        res = self.contact.evaluate(hold=hold)
         self.contact_result = res
         stiffness = None
         if self.contact_implicit:
@@ -365,6 +368,7 @@ class Simulation:
         x = self.mesh.geometry.x
         v = self.solver.v.x.array
         x0 = x.copy()
+        held = None
         if self.scene["time.tolerance"]:
             # kappa is that of X^n after the solves, and E_c that of the step's load, which
             # solve_step evaluated at X^n (the contact module's last evaluation: held() is its)
@@ -376,7 +380,10 @@ class Simulation:
         x[:] = x0
         v[:] = self._v_half
         self.solver.move(0.5 * dt)
-        self._solve(step, t, 0.5 * dt, self.contact_load(), source=self._source)
+        # time.hold_contact: the second half step's force with X^n's subdivision and pairs, so
+        # that the force is continuous within the step (docs/formulation.md, "held contact")
+        hold = held if self.scene["time.hold_contact"] else None
+        self._solve(step, t, 0.5 * dt, self.contact_load(hold=hold), source=self._source)
         self.solver.move(0.5 * dt)
         x_half = x.copy()
         if self.scene["time.tolerance"]:
@@ -685,6 +692,10 @@ class Simulation:
         resumed_step = step if ck is not None else -1
         last_checkpoint = {"step": step, "t": t} if ck is not None else None
         tol = 1e-9 * self.dt
+        # time.stall_steps: the times of the last N + 1 steps (a run whose last N steps together
+        # advanced t by less than time.dt / 1000 has stalled; docs/robustness.md)
+        stall = self.scene["time.stall_steps"]
+        recent: collections.deque[float] = collections.deque([t], maxlen=stall + 1)
         try:
             while True:
                 final = self.t_end - t <= tol
@@ -780,6 +791,12 @@ class Simulation:
                 t = step * self.dt if dt == self.dt and t == (step - 1) * self.dt else t + dt
                 if self.t_end - t < tol:
                     t = self.t_end
+                recent.append(t)
+                if stall and len(recent) == stall + 1 and recent[-1] - recent[0] < 1e-3 * self.dt:
+                    raise RunFailure(step, t, f"stalled: the last {stall} steps advanced t by "
+                                              f"{recent[-1] - recent[0]:.3g} < time.dt / 1000 "
+                                              f"(last dt {dt:.3g}); see docs/robustness.md, "
+                                              "\"A controller stalled on a contact switch\"")
                 dt = self.next_dt(dt, row["max_speed"])
         except RunFailure as e:
             bar.close()

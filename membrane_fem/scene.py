@@ -100,6 +100,14 @@ KEYS: dict[str, Key] = {
                               "energy of the Euler and two-half-step shapes may differ by at "
                               "most this fraction of the energy the step changes "
                               "(docs/formulation.md)"),
+    "time.hold_contact": Key(bool, True,
+                             doc="with time.tolerance: the second half step takes X^n's contact "
+                                 "subdivision and pairs, so that the contact force is continuous "
+                                 "within a step and its switches do not enter the error estimate "
+                                 "(docs/formulation.md)"),
+    "time.stall_steps": Key(int, 200, lambda n: n >= 0, "an integer >= 0 (0: off)",
+                            doc="stop the run (failed, last state written) when its last this "
+                                "many steps together advanced t by less than time.dt / 1000"),
     "time.stop_at_contact": Key(bool, False,
                                 doc="end the run (status finished) at the first step with a face "
                                     "flagged for contact, t_b (for sweeps of the buckling time)"),

@@ -100,3 +100,72 @@ def test_roundoff_estimate_is_unresolved_not_rejected():
         x[:] = x0 + shift * np.array([1.0, -0.7, 0.3])
         assert abs(sim.free_energy() - f0) <= 0.2 * ENERGY_ROUNDOFF * abs(f0), shift
     x[:] = x0
+
+
+@pytest.mark.parametrize("hold", [True, False])
+def test_second_half_step_holds_the_contact_set(hold):
+    """``time.hold_contact``: in an error-controlled step the second half step's contact force
+    takes the subdivision and pairs of X^n (as the estimate's E_c does), so that a pair crossing
+    r_c or a face changing level within the step cannot make the estimate O(1) whatever dt.
+    Without it (measured: Gamma = 0.6, 800 vertices, t = 1.178) the accepted states flipped
+    between two contact sets and dt fell from 3e-4 to 1e-10 (docs/robustness.md). Each trial
+    evaluates contact at X^n afresh, then at X_{1/2} (held, or afresh without the hold), then
+    the two end shapes for the estimate (held)."""
+    from membrane_fem.run import Simulation
+
+    s = sc.load({"gamma": 1.0, "mesh": {"vertices": 412},
+                 "initial": {"kind": "noise", "amplitude": 1e-3, "seed": 1},
+                 "contact": {"enabled": True, "cutoff": 0.0},
+                 "time": {"dt": 1e-3, "t_end": 2e-3, "scheme": "extrapolated",
+                          "tolerance": 0.5, "hold_contact": hold},
+                 "output": {"shapes": False}})
+    sim = Simulation(s)
+    calls = []
+    evaluate = sim.contact.evaluate
+
+    def spy(**kw):
+        res = evaluate(**kw)
+        calls.append((kw.get("hold") is not None, res.npairs))
+        return res
+
+    sim.contact.evaluate = spy
+    sim.run(None, progress=False)
+    held = [c for c in calls if c[0]]
+    assert held and calls[0][0] is False
+    assert min(n for _, n in calls) > 0  # pairs on the one sheet within r_c: something to hold
+    fresh_pairs = None
+    pattern = []
+    for is_held, npairs in calls:
+        if not is_held:
+            fresh_pairs = npairs
+        else:  # a held evaluation keeps exactly the pairs of the last fresh one
+            assert npairs == fresh_pairs
+        pattern.append("H" if is_held else "F")
+    trial = "FHHH" if hold else "FFHH"
+    text = "".join(pattern)
+    assert trial in text and ("FFHH" if hold else "FHHH") not in text, text
+
+
+def test_a_stalled_run_stops_with_its_state_written(tmp_path):
+    """``time.stall_steps``: a run whose last N steps together advance t by less than
+    time.dt / 1000 stops as failed, with its last state written, instead of stepping on at
+    round-off (the stalled Gamma = 0.6 run took 403 steps of ~5e-10 before it was stopped by
+    hand). The stall is forced here by a controller that keeps proposing dt / 1e6."""
+    import json
+
+    from membrane_fem.run import RunFailure, Simulation
+
+    s = sc.load({"gamma": 1.0, "mesh": {"vertices": 412},
+                 "time": {"dt": 1e-3, "t_end": 4e-3, "dt_min": 1e-12, "stall_steps": 6},
+                 "output": {"every": 2}})
+    sim = Simulation(s)
+    sim.next_dt = lambda dt, max_speed: 1e-9
+    (tmp_path / "run").mkdir()
+    with pytest.raises(RunFailure, match="stalled: the last 6 steps"):
+        sim.run(tmp_path / "run", progress=False)
+    status = json.loads((tmp_path / "run" / "status.json").read_text())
+    assert status["status"] == "failed" and "stalled" in status["cause"]
+    assert status["last_good_t"] == pytest.approx(1e-3 + 6e-9)  # one nominal step, then 6
+    assert status["rows"] == 7  # the rows of steps 0-6; the state of step 7 is its last frame
+    frames = (tmp_path / "run" / "frames.csv").read_text().splitlines()
+    assert float(frames[-1].split(",")[2]) == pytest.approx(1e-3 + 6e-9)
