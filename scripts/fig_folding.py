@@ -14,13 +14,15 @@ the runs whose last frame is the paper's single-necked shape (``analysis.rim_loo
 Usage:
     ./mf python scripts/fig_folding.py RUN [RUN ...] \\
         [--figure docs/figures/folding.png] [--json docs/benchmarks/folding.json] \\
-        [--neck-method surface|nodes]
+        [--neck-method surface|nodes] [--columns N] [--fit-range LO,HI]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -51,9 +53,12 @@ def closing_start(necks: dict, t_f: float | None, r0: float = CLOSING_FROM) -> f
 
 
 def summarise(folder: Path, method: str = "surface") -> dict:
-    scene = (folder / "scene.toml").read_text()
-    gamma = float(next(line.split("=")[1] for line in scene.splitlines()
-                       if line.startswith("gamma")))
+    scene = tomllib.loads((folder / "scene.toml").read_text())
+    gamma = float(scene["gamma"])
+    seed = scene.get("initial", {}).get("seed")
+    # time.hold_contact as the run's scene.toml has it (absent: a run before session 17, made
+    # without the hold; a resume since then takes the default, on)
+    hold = scene.get("time", {}).get("hold_contact")
     ts = analysis.read_timeseries(folder)
     reg = analysis.regimes(ts)
     necks = analysis.neck_series(folder, method=method)
@@ -79,7 +84,8 @@ def summarise(folder: Path, method: str = "surface") -> dict:
                           # the after-frame against the trend of the two frames before
                           "excess": float(r3[2] - trend)})
     return {
-        "folder": str(folder), "gamma": gamma, "t_b": reg["t_b"], "t_s_end": reg["t_s_end"],
+        "folder": str(folder), "gamma": gamma, "seed": seed, "hold_contact": hold,
+        "t_b": reg["t_b"], "t_s_end": reg["t_s_end"],
         "t_cup": t_cup, "t_f": t_f, f"t_f_{LOOSE:g}h": t_f_loose,
         "folding_duration_cup": None if t_f is None or t_cup is None
         else t_f - t_cup, "folding_duration_ts": None if t_f is None or not reg["t_s_end"]
@@ -109,6 +115,10 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=ROOT / "docs" / "benchmarks" / "folding.json")
     ap.add_argument("--neck-method", choices=("surface", "nodes"), default="surface",
                     help="analysis.neck_radius's method (nodes: the detector of sessions 10-13)")
+    ap.add_argument("--fit-range", default="",
+                    help="LO,HI: also fit the single-necked runs with LO <= Gamma <= HI")
+    ap.add_argument("--columns", type=int, default=0,
+                    help="last-frame panels per row (default: all in one row)")
     args = ap.parse_args()
     import matplotlib
 
@@ -116,8 +126,16 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     runs = [summarise(f, args.neck_method) for f in args.runs]
-    fig = plt.figure(figsize=(max(7.0, 2.6 * len(runs)), 7.4))
-    grid = fig.add_gridspec(2, len(runs), height_ratios=[1.3, 1.0])
+    seeds, holds = {r["seed"] for r in runs}, {bool(r["hold_contact"]) for r in runs}
+
+    def label(r: dict) -> str:
+        return (f"$\\Gamma$ = {r['gamma']:g}" + (f", seed {r['seed']}" if len(seeds) > 1 else "")
+                + (", held" if len(holds) > 1 and r["hold_contact"] else ""))
+
+    ncol = args.columns or len(runs)
+    nrow = math.ceil(len(runs) / ncol)
+    fig = plt.figure(figsize=(max(7.0, 2.6 * ncol), 4.2 + 3.2 * nrow))
+    grid = fig.add_gridspec(1 + nrow, ncol, height_ratios=[1.3] + [1.0] * nrow)
     ax = fig.add_subplot(grid[0, :])
     for k, (r, folder) in enumerate(zip(runs, args.runs, strict=True)):  # the last frame, cut
         last = analysis.frame_files(folder)[-1]  # by a plane through the rim axis
@@ -131,10 +149,10 @@ def main() -> None:
         e2 = np.cross(a, e1)
         p = x - c
         near = np.abs(p @ e2) < 0.5 * r["h_last"]
-        cut = fig.add_subplot(grid[1, k])
+        cut = fig.add_subplot(grid[1 + k // ncol, k % ncol])
         cut.plot(p[near] @ e1, p[near] @ a, ".", ms=2, color=f"C{k}")
         cut.set_aspect("equal")
-        cut.set_title(f"$\\Gamma$ = {r['gamma']:g}, t = {t_last:.3f}"
+        cut.set_title(f"{label(r)}, t = {t_last:.3f}"
                       + ("" if r["single_neck"] else f" ({r['rim_loops_last']} rim loops)"),
                       fontsize=8)
         cut.tick_params(labelsize=7)
@@ -142,7 +160,7 @@ def main() -> None:
         c = f"C{k}"
         t = np.array(r["neck"]["t"])
         rn = np.array([np.nan if v is None else v for v in r["neck"]["r_neck"]])
-        ax.plot(t, rn, ".-", color=c, ms=3, lw=0.8, label=f"$\\Gamma$ = {r['gamma']:g}")
+        ax.plot(t, rn, ".-", color=c, ms=3, lw=0.8, label=label(r))
         ax.plot(t, r["neck"]["h"], ":", color=c, lw=0.8)
         for m in r["remeshes"]:
             ax.axvline(m["t"], color=c, lw=0.5, alpha=0.5)
@@ -166,7 +184,13 @@ def main() -> None:
     from sweep import power_law
 
     fits: dict[str, dict] = {"all": {}, "single_neck": {}}
-    for which, chosen in (("all", runs), ("single_neck", [r for r in runs if r["single_neck"]])):
+    sets = [("all", runs), ("single_neck", [r for r in runs if r["single_neck"]])]
+    if args.fit_range:
+        lo, hi = (float(v) for v in args.fit_range.split(","))
+        which = f"single_neck_gamma_{lo:g}_{hi:g}"
+        fits[which] = {}
+        sets.append((which, [r for r in sets[1][1] if lo <= r["gamma"] <= hi]))
+    for which, chosen in sets:
         for key in ("t_f", f"t_f_{LOOSE:g}h", "folding_duration_cup", "folding_duration_ts",
                     "neck_closing"):
             pts = sorted((r["gamma"], r[key]) for r in chosen if r[key])

@@ -71,15 +71,16 @@ def main() -> None:
             "source": str(args.tf.relative_to(ROOT)) if args.tf.is_relative_to(ROOT)
             else str(args.tf), "fit": tf["fits"]["single_neck"]["folding_duration_cup"],
             "paper": PAPER["folding_duration"],
-            "points": {r["gamma"]: r["folding_duration_cup"] for r in tf["runs"]
-                       if r.get("folding_duration_cup") and r["single_neck"]},
+            # [Gamma, value] per run: a Gamma may have several seeds
+            "points": [[r["gamma"], r["folding_duration_cup"]] for r in tf["runs"]
+                       if r.get("folding_duration_cup") and r["single_neck"]],
             "not_single_necked": [r["gamma"] for r in tf["runs"] if not r["single_neck"]],
             "not_reached": [r["gamma"] for r in tf["runs"] if not r.get("t_f")]}
         summary["folding_end"] = {  # t_f itself, the end time (the neck at the resolution)
             "source": summary["folding_duration"]["source"],
             "fit": tf["fits"]["single_neck"]["t_f"], "paper": PAPER["folding_duration"],
-            "points": {r["gamma"]: r["t_f"] for r in tf["runs"]
-                       if r.get("t_f") and r["single_neck"]}}
+            "points": [[r["gamma"], r["t_f"]] for r in tf["runs"]
+                       if r.get("t_f") and r["single_neck"]]}
     args.json.write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=1))
 
@@ -98,8 +99,10 @@ def main() -> None:
             continue
         if not s["points"]:
             continue
-        g = np.array(sorted(s["points"]))
-        y = np.array([s["points"][x] for x in g])
+        pts = s["points"]
+        pairs = sorted(pts.items()) if isinstance(pts, dict) else sorted(map(tuple, pts))
+        g = np.array([p[0] for p in pairs])
+        y = np.array([p[1] for p in pairs])
         if key == "smoothing_duration":
             lo = np.array([s["detector_range"][x][0] for x in g])
             hi = np.array([s["detector_range"][x][1] for x in g])
