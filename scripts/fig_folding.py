@@ -115,8 +115,9 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=ROOT / "docs" / "benchmarks" / "folding.json")
     ap.add_argument("--neck-method", choices=("surface", "nodes"), default="surface",
                     help="analysis.neck_radius's method (nodes: the detector of sessions 10-13)")
-    ap.add_argument("--fit-range", default="",
-                    help="LO,HI: also fit the single-necked runs with LO <= Gamma <= HI")
+    ap.add_argument("--fit-range", action="append", default=[],
+                    help="LO,HI: also fit the single-necked runs with LO <= Gamma <= HI "
+                         "(repeatable)")
     ap.add_argument("--columns", type=int, default=0,
                     help="last-frame panels per row (default: all in one row)")
     args = ap.parse_args()
@@ -132,6 +133,8 @@ def main() -> None:
         return (f"$\\Gamma$ = {r['gamma']:g}" + (f", seed {r['seed']}" if len(seeds) > 1 else "")
                 + (", held" if len(holds) > 1 and r["hold_contact"] else ""))
 
+    # matplotlib's ten cycle colours, or twenty for more runs
+    palette = [f"C{k}" for k in range(10)] if len(runs) <= 10 else list(plt.cm.tab20.colors)
     ncol = args.columns or len(runs)
     nrow = math.ceil(len(runs) / ncol)
     fig = plt.figure(figsize=(max(7.0, 2.6 * ncol), 4.2 + 3.2 * nrow))
@@ -150,14 +153,14 @@ def main() -> None:
         p = x - c
         near = np.abs(p @ e2) < 0.5 * r["h_last"]
         cut = fig.add_subplot(grid[1 + k // ncol, k % ncol])
-        cut.plot(p[near] @ e1, p[near] @ a, ".", ms=2, color=f"C{k}")
+        cut.plot(p[near] @ e1, p[near] @ a, ".", ms=2, color=palette[k % len(palette)])
         cut.set_aspect("equal")
         cut.set_title(f"{label(r)}, t = {t_last:.3f}"
                       + ("" if r["single_neck"] else f" ({r['rim_loops_last']} rim loops)"),
                       fontsize=8)
         cut.tick_params(labelsize=7)
     for k, r in enumerate(runs):
-        c = f"C{k}"
+        c = palette[k % len(palette)]
         t = np.array(r["neck"]["t"])
         rn = np.array([np.nan if v is None else v for v in r["neck"]["r_neck"]])
         ax.plot(t, rn, ".-", color=c, ms=3, lw=0.8, label=label(r))
@@ -185,8 +188,8 @@ def main() -> None:
 
     fits: dict[str, dict] = {"all": {}, "single_neck": {}}
     sets = [("all", runs), ("single_neck", [r for r in runs if r["single_neck"]])]
-    if args.fit_range:
-        lo, hi = (float(v) for v in args.fit_range.split(","))
+    for span in args.fit_range:
+        lo, hi = (float(v) for v in span.split(","))
         which = f"single_neck_gamma_{lo:g}_{hi:g}"
         fits[which] = {}
         sets.append((which, [r for r in sets[1][1] if lo <= r["gamma"] <= hi]))
