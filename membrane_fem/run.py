@@ -381,7 +381,8 @@ class Simulation:
         v[:] = self._v_half
         self.solver.move(0.5 * dt)
         # time.hold_contact: the second half step's force with X^n's subdivision and pairs, so
-        # that the force is continuous within the step (docs/formulation.md, "held contact")
+        # that the force is continuous within the step (docs/formulation.md, "The second half
+        # step's force is held too"); without time.tolerance nothing is held
         hold = held if self.scene["time.hold_contact"] else None
         self._solve(step, t, 0.5 * dt, self.contact_load(hold=hold), source=self._source)
         self.solver.move(0.5 * dt)

@@ -187,12 +187,13 @@ def main() -> None:
     from sweep import power_law
 
     fits: dict[str, dict] = {"all": {}, "single_neck": {}}
-    sets = [("all", runs), ("single_neck", [r for r in runs if r["single_neck"]])]
+    single = [r for r in runs if r["single_neck"]]
+    sets = [("all", runs), ("single_neck", single)]
     for span in args.fit_range:
         lo, hi = (float(v) for v in span.split(","))
         which = f"single_neck_gamma_{lo:g}_{hi:g}"
         fits[which] = {}
-        sets.append((which, [r for r in sets[1][1] if lo <= r["gamma"] <= hi]))
+        sets.append((which, [r for r in single if lo <= r["gamma"] <= hi]))
     for which, chosen in sets:
         for key in ("t_f", f"t_f_{LOOSE:g}h", "folding_duration_cup", "folding_duration_ts",
                     "neck_closing"):
