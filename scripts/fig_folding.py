@@ -85,6 +85,7 @@ def summarise(folder: Path, method: str = "surface") -> dict:
                           "excess": float(r3[2] - trend)})
     return {
         "folder": str(folder), "gamma": gamma, "seed": seed, "hold_contact": hold,
+        "vertices": scene.get("mesh", {}).get("vertices"),
         "t_b": reg["t_b"], "t_s_end": reg["t_s_end"],
         "t_cup": t_cup, "t_f": t_f, f"t_f_{LOOSE:g}h": t_f_loose,
         "folding_duration_cup": None if t_f is None or t_cup is None

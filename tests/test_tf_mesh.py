@@ -1,0 +1,42 @@
+"""scripts/tf_mesh.py: the neck-crossing times and the three-mesh extrapolation."""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+_spec = importlib.util.spec_from_file_location(
+    "tf_mesh", Path(__file__).resolve().parents[1] / "scripts" / "tf_mesh.py")
+tf_mesh = importlib.util.module_from_spec(_spec)
+sys.modules["tf_mesh"] = tf_mesh
+_spec.loader.exec_module(tf_mesh)
+
+
+@pytest.mark.parametrize("p", [0.7, 1.0, 2.0, 3.5])
+def test_richardson_recovers_order_and_limit(p):
+    h = [0.19, 0.136, 0.096]  # the three meshes' h, unequal ratios
+    v = [0.8 + 2.5 * x ** p for x in h]
+    c = tf_mesh.richardson(h, v)
+    assert c["order"] == pytest.approx(p, rel=1e-6)
+    assert c["extrapolated"] == pytest.approx(0.8, abs=1e-9)
+    assert c["error_finest"] == pytest.approx(2.5 * h[2] ** p, rel=1e-6)
+
+
+def test_richardson_refuses_differences_that_grow_or_change_sign():
+    h = [0.19, 0.136, 0.096]
+    assert tf_mesh.richardson(h, [1.0, 0.9, 0.7]) is None  # growing differences
+    assert tf_mesh.richardson(h, [1.0, 0.9, 0.95]) is None  # sign change
+    assert tf_mesh.richardson(h, [1.0, None, 0.9]) is None
+
+
+def test_crossing_is_the_last_narrowing_interpolated():
+    # the neck passes 0.3 once, widens again, then narrows for good; t_f at the last frame
+    run = {"t_f": 6.0, "neck": {"t": [0, 1, 2, 3, 4, 5, 6],
+                                "r_neck": [0.5, 0.25, 0.6, None, 0.4, 0.2, 0.1]}}
+    assert tf_mesh.crossing(run, 0.3) == pytest.approx(4.5)
+    assert tf_mesh.crossing(run, 0.05) is None
+    # t_f earlier than the last frame: what comes after it does not count
+    assert tf_mesh.crossing({"t_f": 4.0, "neck": run["neck"]}, 0.3) is None
+    # not yet at t_f (a run still going): the crossings so far
+    assert tf_mesh.crossing({"t_f": None, "neck": run["neck"]}, 0.3) == pytest.approx(4.5)
