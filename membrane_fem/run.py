@@ -671,13 +671,16 @@ class Simulation:
         writer = RunOutput(self.comm, out, self.scene, self.columns, resume=ck) if out else None
         self.max_intersections, self._warned = 0, False
         step, t, dt = 0, 0.0, self.dt
-        segment = 0
+        segment, wall_before = 0, 0.0
         if ck is not None:  # step k is solved again; its row and frame are already written
             step, t, dt = int(ck["step"]), float(ck["t"]), float(ck["dt_trial"])
             if not self.scene["time.tolerance"]:  # fixed steps: a resume may shorten time.dt
                 dt = min(dt, self.dt)
             self.area0, self.solves = float(ck["area0"]), int(ck["solves"])
             self.max_intersections = int(ck["max_intersections"])
+            # the time loop's wall time before this segment (remesh restarts and resumes add up;
+            # a checkpoint from before session 18 has none)
+            wall_before = float(ck["wall"]) if "wall" in ck else 0.0
             segment = int(ck["segment"]) + 1
             log.info("resuming at step %d, t = %.6g (shape segment %d)", step, t, segment)
         if ck is not None and out is not None and self.scene["time.stop_at_neck"]:
@@ -756,7 +759,8 @@ class Simulation:
                         "solves": self.solves, "max_intersections": self.max_intersections,
                         "rows": writer.nrows, "frames": writer.nframes, "segment": segment,
                         "order": geometry_order(self.mesh), "remesh_h": self.remesh_h,
-                        "remeshes": self.remeshes})
+                        "remeshes": self.remeshes,
+                        "wall": wall_before + time.perf_counter() - t_wall})
                     last_checkpoint = {"step": step, "t": t}
                 bar.update(t, row)
                 if stop:  # every rank here together, X^n and its row complete
@@ -836,7 +840,7 @@ class Simulation:
                 shapes.close()
             raise
         bar.close()
-        wall = time.perf_counter() - t_wall
+        wall = wall_before + time.perf_counter() - t_wall
         if writer:
             writer.status("finished", steps=step, t_end=t, wall_seconds=wall,
                           rows=writer.nrows, solves=self.solves,

@@ -110,7 +110,12 @@ def test_run_remeshes_below_the_quality_threshold_and_goes_on(tmp_path):
     meta = json.loads((tmp_path / "a" / "meta.json").read_text())
     assert len(meta["remeshes"]) == 1
     assert (tmp_path / "a" / "shapes.r1.bp").exists()
-    assert json.loads((tmp_path / "a" / "status.json").read_text())["status"] == "finished"
+    status = json.loads((tmp_path / "a" / "status.json").read_text())
+    assert status["status"] == "finished"
+    # the wall time carries over the remesh restart: the checkpoint the remesh started from holds
+    # the first segment's, and the run's total includes it
+    with np.load(tmp_path / "a" / "checkpoint.pre_remesh.npz") as ck:
+        assert 0.0 < float(ck["wall"]) <= status["wall_seconds"]
 
 
 def test_remesh_quality_is_validated(tmp_path):
