@@ -40,16 +40,27 @@ CLOSING_FROM = 0.3
 LOOSE = 1.15
 
 
+def neck_radii(series: dict) -> np.ndarray:
+    """A neck series' radii as floats, NaN where a frame has no neck (None in the JSON)."""
+    return np.array([np.nan if v is None else v for v in series["r_neck"]], dtype=float)
+
+
+def final_narrowing(t: np.ndarray, r: np.ndarray, t_end: float, r0: float) -> int | None:
+    """Index of the first frame of the last stretch up to ``t_end`` in which every frame has a
+    neck of at most ``r0`` (None if the frame at ``t_end`` is wider)."""
+    before = np.flatnonzero(t <= t_end)
+    wide = before[~(r[before] <= r0)]  # wider than r0, or no neck
+    k = wide[-1] + 1 if len(wide) else before[0]
+    return None if k > before[-1] or not r[k] <= r0 else int(k)
+
+
 def closing_start(necks: dict, t_f: float | None, r0: float = CLOSING_FROM) -> float | None:
     """The first frame of the last stretch before t_f in which every frame has a neck of at
     most ``r0``."""
     if t_f is None:
         return None
-    t, r = necks["t"], necks["r_neck"]
-    before = np.flatnonzero(t <= t_f)
-    wide = before[~(r[before] <= r0)]  # wider than r0, or no neck
-    k = wide[-1] + 1 if len(wide) else before[0]
-    return float(t[k])
+    k = final_narrowing(necks["t"], necks["r_neck"], t_f, r0)
+    return None if k is None else float(necks["t"][k])
 
 
 def summarise(folder: Path, method: str = "surface") -> dict:
@@ -163,7 +174,7 @@ def main() -> None:
     for k, r in enumerate(runs):
         c = palette[k % len(palette)]
         t = np.array(r["neck"]["t"])
-        rn = np.array([np.nan if v is None else v for v in r["neck"]["r_neck"]])
+        rn = neck_radii(r["neck"])
         ax.plot(t, rn, ".-", color=c, ms=3, lw=0.8, label=label(r))
         ax.plot(t, r["neck"]["h"], ":", color=c, lw=0.8)
         for m in r["remeshes"]:

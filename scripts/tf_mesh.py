@@ -20,10 +20,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
+import sys
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from fig_folding import final_narrowing, neck_radii  # noqa: E402  (the same final narrowing)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,12 +36,9 @@ def crossing(run: dict, r0: float) -> float | None:
 
     The final narrowing is the last stretch before t_f, or before the last frame for a run that
     has not reached t_f (one still running, or stopped: its crossings so far)."""
-    t = np.array(run["neck"]["t"])
-    r = np.array([np.nan if v is None else v for v in run["neck"]["r_neck"]])
-    before = np.flatnonzero(t <= (t[-1] if run["t_f"] is None else run["t_f"]))
-    wide = before[~(r[before] <= r0)]  # wider than r0, or no neck
-    k = wide[-1] + 1 if len(wide) else before[0]
-    if k > before[-1] or not r[k] <= r0:
+    t, r = np.array(run["neck"]["t"]), neck_radii(run["neck"])
+    k = final_narrowing(t, r, t[-1] if run["t_f"] is None else run["t_f"], r0)
+    if k is None:
         return None
     if k == 0 or not np.isfinite(r[k - 1]):
         return float(t[k])
@@ -121,7 +121,7 @@ def main() -> None:
     for ax, (case, o) in zip(axes[0], out.items(), strict=True):
         for k, r in enumerate(o["runs"]):
             t = np.array(r["neck"]["t"])
-            rn = np.array([np.nan if v is None else v for v in r["neck"]["r_neck"]])
+            rn = neck_radii(r["neck"])
             ax.plot(t, rn, ".-", ms=3, lw=0.8, color=f"C{k}",
                     label=f"{r['vertices']} vertices (h = {r['h']:.3f})")
             ax.axhline(r["h"], ls=":", lw=0.8, color=f"C{k}")
@@ -141,14 +141,7 @@ def main() -> None:
         for r in o["runs"]:
             del r["neck"]  # it is in the JSON it came from
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps({"radii": radii, "cases": out}, indent=1, default=_num)
-                         + "\n")
-
-
-def _num(v: object) -> object:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    raise TypeError(type(v))
+    args.json.write_text(json.dumps({"radii": radii, "cases": out}, indent=1) + "\n")
 
 
 if __name__ == "__main__":
