@@ -11,12 +11,15 @@ is drawn where a run reached the cup. The paper's laws (t_b ~ Gamma^-2,
 t_s ~ Gamma^-1.48) are drawn through the geometric mean of our points, for the slope only.
 ``--tf`` (``scripts/fig_folding.py``'s JSON) adds the single-necked folding runs that reached
 t_f: the end time t_f, the duration t_f - t_cup, and the paper's t_f ~ Gamma^-2/3 through the
-geometric mean of each.
+geometric mean of each. ``--tf-mesh`` (``scripts/tf_mesh.py``'s JSON) adds t_f extrapolated to
+h -> 0 from the two finest meshes of each single-necked case, with bars over the order band and
+its fit.
 
 Usage:
     ./mf python scripts/fig_timescales.py \\
         [--tb docs/benchmarks/timescales_tb_3230_sphere.json] \\
-        [--ts docs/benchmarks/timescales_ts_800.json] [--tf docs/benchmarks/folding_800_gate.json]
+        [--ts docs/benchmarks/timescales_ts_800.json] \\
+        [--tf docs/benchmarks/folding_800_gate.json] [--tf-mesh docs/benchmarks/tf_mesh.json]
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ def main() -> None:
     ap.add_argument("--tb", type=Path, default=B / "timescales_tb_3230_sphere.json")
     ap.add_argument("--ts", type=Path, default=B / "timescales_ts_800.json")
     ap.add_argument("--tf", type=Path, default=B / "folding_800_gate.json")
+    ap.add_argument("--tf-mesh", type=Path, default=B / "tf_mesh.json")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "timescales.png")
     ap.add_argument("--json", type=Path, default=B / "timescales.json")
     args = ap.parse_args()
@@ -81,6 +85,22 @@ def main() -> None:
             "fit": tf["fits"]["single_neck"]["t_f"], "paper": PAPER["folding_duration"],
             "points": [[r["gamma"], r["t_f"]] for r in tf["runs"]
                        if r.get("t_f") and r["single_neck"]]}
+    if args.tf_mesh.exists():
+        tm = json.loads(args.tf_mesh.read_text())
+        ext = sorted((c["runs"][0]["gamma"], c["two_mesh"]["t_f"]) for c in tm["cases"].values()
+                     if all(r["single_neck"] for r in c["runs"])
+                     and c["two_mesh"].get("t_f", {}).get("mid") is not None)
+        fits = tm.get("gamma_fits", {}).get("t_f", {})
+        band = [fits.get(f"extrapolated, order {e}") for e in ("low", "high")]
+        summary["folding_end_extrapolated"] = {
+            "source": str(args.tf_mesh.relative_to(ROOT)) if args.tf_mesh.is_relative_to(ROOT)
+            else str(args.tf_mesh), "paper": PAPER["folding_duration"],
+            "meshes": sorted({tuple(e[1]["meshes"]) for e in ext}),
+            "order_band": tm.get("order_band"),
+            "fit": fits.get("extrapolated, order mid"),
+            "exponent_over_order_band": [f["exponent"] for f in band] if all(band) else None,
+            "points": [[g, e["mid"]] for g, e in ext],
+            "bars": {g: sorted([e["low"], e["high"]]) for g, e in ext}}
     args.json.write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=1))
 
@@ -90,10 +110,12 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.8, 3.8))
-    for key, marker, label in (("t_b", "o", "$t_b$"), ("smoothing_duration", "s", "$t_s$"),
-                               ("cup_duration", "D", "$t_s$ (cup)"),
-                               ("folding_duration", "^", "$t_f$ ($-t_{cup}$)"),
-                               ("folding_end", "v", "$t_f$ (end time)")):
+    for key, marker, color, label in (
+            ("t_b", "o", "C0", "$t_b$"), ("smoothing_duration", "s", "C2", "$t_s$"),
+            ("cup_duration", "D", "C4", "$t_s$ (cup)"),
+            ("folding_duration", "^", "C6", "$t_f$ ($-t_{cup}$)"),
+            ("folding_end", "v", "C8", "$t_f$ (end time, one mesh)"),
+            ("folding_end_extrapolated", "P", "k", "$t_f$, $h \\to 0$")):
         s = summary.get(key)
         if s is None:
             continue
@@ -103,15 +125,17 @@ def main() -> None:
         pairs = sorted(pts.items()) if isinstance(pts, dict) else sorted(map(tuple, pts))
         g = np.array([p[0] for p in pairs])
         y = np.array([p[1] for p in pairs])
-        if key == "smoothing_duration":
-            lo = np.array([s["detector_range"][x][0] for x in g])
-            hi = np.array([s["detector_range"][x][1] for x in g])
-            ax.errorbar(g, y, yerr=[y - lo, hi - y], fmt=marker, ms=5, capsize=2, label=label)
+        if key in ("smoothing_duration", "folding_end_extrapolated"):
+            rng = s["detector_range" if key == "smoothing_duration" else "bars"]
+            lo = np.array([rng[x][0] for x in g])
+            hi = np.array([rng[x][1] for x in g])
+            ax.errorbar(g, y, yerr=[y - lo, hi - y], fmt=marker, ms=5, capsize=2, color=color,
+                        label=label)
         else:
-            ax.loglog(g, y, marker, ms=5, label=label)
+            ax.loglog(g, y, marker, ms=5, color=color, label=label)
         f = s["fit"]
         if f and len(g) >= 3:
-            ax.loglog(g, f["prefactor"] * g ** f["exponent"], "--", lw=1,
+            ax.loglog(g, f["prefactor"] * g ** f["exponent"], "--", lw=1, color=color,
                       label=f"fit $\\Gamma^{{{f['exponent']:.2f}\\pm{f['stderr']:.2f}}}$")
         if key == "cup_duration":
             continue  # the same paper law as the energy detector's t_s

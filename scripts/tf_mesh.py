@@ -10,9 +10,18 @@ the crossings it has made so far. With three meshes it also gives the observed
 order p and the extrapolated value t* of each time from t(h) = t* + c h^p (three-point
 Richardson with the meshes' own h; only when the differences shrink and keep their sign).
 
+Every case with two or more meshes also gets a two-mesh extrapolation of its neck times and t_f
+from its two finest meshes with the order taken as known: the band of orders that the
+three-mesh cases observed for any of these times (``--order LO,HI`` sets it instead),
+extrapolated at both ends and at the middle.
+Where a case has three meshes the two estimates can be compared. Over the cases (one Gamma and
+seed each) whose runs all end single-necked, the script fits t ~ Gamma^k to each mesh's raw
+times, to the three-mesh values and to the two-mesh extrapolation (``sweep.power_law``: slope
+and standard error; the two-mesh fit at both ends of the order band gives the band of k).
+
 Usage (each RUN is CASE,VERTICES,JSON,FOLDER: a label, the mesh's vertex count, a fig_folding
 JSON and the run's folder as recorded in it):
-    ./mf python scripts/tf_mesh.py RUN [RUN ...] [--radii 0.4,0.3,0.2,0.15] \\
+    ./mf python scripts/tf_mesh.py RUN [RUN ...] [--radii 0.4,0.3,0.2,0.15] [--order LO,HI] \\
         [--figure docs/figures/tf_mesh.png] [--json docs/benchmarks/tf_mesh.json]
 """
 
@@ -27,6 +36,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fig_folding import final_narrowing, neck_radii  # noqa: E402  (the same final narrowing)
+from sweep import power_law  # noqa: E402  (the fit of every Gamma sweep)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -68,10 +78,51 @@ def richardson(h: list[float], v: list[float]) -> dict | None:
             "error_finest": c * h[2] ** p}
 
 
+def two_mesh(h: list[float], v: list[float | None], order: float) -> float | None:
+    """t* of v = t* + c h^order through the last two (h, v), h decreasing (None if missing)."""
+    if len(h) < 2 or v[-1] is None or v[-2] is None:
+        return None
+    r = (h[-1] / h[-2]) ** order
+    return v[-1] - (v[-2] - v[-1]) * r / (1 - r)
+
+
+def order_band(out: dict[str, dict], keys: list[str]) -> tuple[float, float] | None:
+    """The lowest and highest order that the three-mesh cases observed for any of ``keys``."""
+    orders = [c["richardson"][k]["order"] for c in out.values() for k in keys
+              if c["richardson"].get(k)]
+    return (min(orders), max(orders)) if orders else None
+
+
+def gamma_fits(out: dict, keys: list[str]) -> dict:
+    """t ~ Gamma^k over the single-necked cases: per mesh (raw times), the three-mesh
+    Richardson values (cases with three meshes) and the two-mesh extrapolation."""
+    cases = [o for o in out.values() if all(r["single_neck"] for r in o["runs"])]
+    fits: dict[str, dict] = {}
+    for key in keys:
+        fit: dict[str, dict | None] = {}
+        for nv in sorted({r["vertices"] for o in cases for r in o["runs"]}):
+            pts = sorted((r["gamma"], r[key]) for o in cases for r in o["runs"]
+                         if r["vertices"] == nv and r[key] is not None)
+            fit[f"{nv} vertices"] = power_law([p[0] for p in pts], [p[1] for p in pts])
+        pts = sorted((o["runs"][0]["gamma"], o["richardson"][key]["extrapolated"]) for o in cases
+                     if o["richardson"].get(key))
+        fit["three-mesh Richardson"] = power_law([p[0] for p in pts], [p[1] for p in pts])
+        for end in ("low", "mid", "high"):
+            pts = sorted((o["runs"][0]["gamma"], o["two_mesh"][key][end]) for o in cases
+                         if o["two_mesh"].get(key) and o["two_mesh"][key][end] is not None)
+            fit[f"extrapolated, order {end}"] = power_law([p[0] for p in pts],
+                                                          [p[1] for p in pts])
+        fits[key] = fit
+    return fits
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", help="CASE,VERTICES,JSON,FOLDER")
     ap.add_argument("--radii", default="0.4,0.3,0.2,0.15")
+    ap.add_argument("--order", default=None,
+                    help="LO,HI: the order band of the two-mesh extrapolation (default: the "
+                    "orders the three-mesh cases observed)")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "tf_mesh.png")
     ap.add_argument("--json", type=Path, default=ROOT / "docs" / "benchmarks" / "tf_mesh.json")
     args = ap.parse_args()
@@ -84,6 +135,8 @@ def main() -> None:
         except ValueError:
             raise SystemExit(f"tf_mesh: {spec!r} is not CASE,VERTICES,JSON,FOLDER") from None
         if path not in loaded:
+            if not Path(path).is_file():
+                raise SystemExit(f"tf_mesh: {spec!r}: no JSON {path!r}")
             loaded[path] = json.loads(Path(path).read_text())
         found = [r for r in loaded[path]["runs"] if r["folder"] == folder]
         if not found:
@@ -104,6 +157,28 @@ def main() -> None:
             h = [r["h"] for r in runs]
             conv = {k: richardson(h, [r[k] for r in runs]) for k in keys}
         out[case] = {"runs": runs, "richardson": conv}
+    fit_keys = [k for k in keys if k not in ("t_b", "t_cup")]  # the neck times and t_f
+    band = order_band(out, fit_keys)
+    if args.order is not None:
+        try:
+            lo, hi = sorted(float(v) for v in args.order.split(","))
+        except ValueError:
+            raise SystemExit(f"tf_mesh: --order {args.order!r} is not LO,HI") from None
+        if lo <= 0:
+            raise SystemExit(f"tf_mesh: --order {args.order!r}: orders must be positive")
+        band = (lo, hi)
+    for case, o in out.items():
+        runs, conv = o["runs"], o["richardson"]
+        h = [r["h"] for r in runs]
+        o["two_mesh"] = {}
+        for k in fit_keys:
+            if band is None or len(runs) < 2:
+                continue
+            lo, hi = band
+            o["two_mesh"][k] = {"order_band": [lo, hi],
+                                "meshes": [r["vertices"] for r in runs[-2:]],
+                                **{end: two_mesh(h, [r[k] for r in runs], p) for end, p in
+                                   (("low", lo), ("mid", 0.5 * (lo + hi)), ("high", hi))}}
         print(f"{case}:")
         for r in runs:
             print(f"  {r['vertices']:5d} vertices (h {r['h']:.4f}): " + ", ".join(
@@ -112,13 +187,28 @@ def main() -> None:
             if c:
                 print(f"  {k}: order {c['order']:.2f}, extrapolated {c['extrapolated']:.4f}, "
                       f"finest mesh off by {c['error_finest']:+.4f}")
+        for k, e in o["two_mesh"].items():
+            if e["mid"] is not None:
+                print(f"  {k}: two-mesh ({e['meshes'][0]}/{e['meshes'][1]}), order "
+                      f"{e['order_band'][0]:.2f}-{e['order_band'][1]:.2f}: {e['mid']:.4f} "
+                      f"({e['high']:.4f} - {e['low']:.4f})")
+    fits = gamma_fits(out, fit_keys)
+    for k, fit in fits.items():
+        for which, f in fit.items():
+            if f:
+                print(f"{k} ~ Gamma^({f['exponent']:.3f} +- {f['stderr']:.3f}) over "
+                      f"{f['points']} Gamma: {which}")
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(out), figsize=(5.5 * len(out), 4.2), squeeze=False)
-    for ax, (case, o) in zip(axes[0], out.items(), strict=True):
+    ncol = min(3, len(out) + 1)
+    nrow = -(-(len(out) + 1) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(5.5 * ncol, 4.2 * nrow), squeeze=False)
+    for ax in axes.flat[len(out) + 1:]:
+        ax.set_visible(False)
+    for ax, (case, o) in zip(axes.flat, out.items(), strict=False):
         for k, r in enumerate(o["runs"]):
             t = np.array(r["neck"]["t"])
             rn = neck_radii(r["neck"])
@@ -134,6 +224,7 @@ def main() -> None:
         ax.set_ylabel("neck radius / R")
         ax.set_title(f"{case}: neck radius, h (dotted), t_f (star)", fontsize=9)
         ax.legend(fontsize=8)
+    gamma_panel(axes.flat[len(out)], out, fits, "t_f")
     fig.tight_layout()
     args.figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.figure, dpi=130)
@@ -141,7 +232,49 @@ def main() -> None:
         for r in o["runs"]:
             del r["neck"]  # it is in the JSON it came from
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps({"radii": radii, "cases": out}, indent=1) + "\n")
+    args.json.write_text(json.dumps({"radii": radii, "order_band": band, "cases": out,
+                                     "gamma_fits": fits, "paper": -2 / 3}, indent=1) + "\n")
+
+
+def gamma_panel(ax, out: dict, fits: dict, key: str) -> None:
+    """``key`` against Gamma: each mesh, the three-mesh values, the two-mesh extrapolation
+    (bar: the order band),
+    the fitted laws and the paper's Gamma^(-2/3)."""
+    cases = [o for o in out.values() if all(r["single_neck"] for r in o["runs"])]
+    meshes = sorted({r["vertices"] for o in cases for r in o["runs"]})
+    for k, nv in enumerate(meshes):
+        pts = sorted((r["gamma"], r[key]) for o in cases for r in o["runs"]
+                     if r["vertices"] == nv and r[key] is not None)
+        f = fits[key].get(f"{nv} vertices")
+        lab = f"{nv} v" + (f": k = {f['exponent']:.2f} ± {f['stderr']:.2f}" if f else "")
+        ax.plot(*zip(*pts, strict=True), "o", ms=5, color=f"C{k}", label=lab)
+    three = sorted((o["runs"][0]["gamma"], o["richardson"][key]["extrapolated"]) for o in cases
+                   if o["richardson"].get(key))
+    if three:
+        ax.plot(*zip(*three, strict=True), "D", mfc="none", mec="k", ms=8,
+                label="three-mesh Richardson")
+    ext = sorted((o["runs"][0]["gamma"], o["two_mesh"][key]) for o in cases
+                 if o["two_mesh"].get(key) and o["two_mesh"][key]["mid"] is not None)
+    if ext:
+        g = np.array([e[0] for e in ext])
+        mid = np.array([e[1]["mid"] for e in ext])
+        err = np.array([[e[1]["mid"] - e[1]["low"] for e in ext],
+                        [e[1]["high"] - e[1]["mid"] for e in ext]])
+        f = fits[key].get("extrapolated, order mid")
+        lab = "extrapolated (2 finest)" + (
+            f": k = {f['exponent']:.2f} ± {f['stderr']:.2f}" if f else "")
+        ax.errorbar(g, mid, yerr=np.abs(err), fmt="s", ms=5, color="k", capsize=3, label=lab)
+        gg = np.geomspace(g.min(), g.max(), 20)
+        if f:
+            ax.plot(gg, f["prefactor"] * gg ** f["exponent"], "k-", lw=0.8)
+        ax.plot(gg, mid[np.argmin(np.abs(g - 1))] * gg ** (-2 / 3), "k:", lw=0.8,
+                label="Γ^(-2/3) (paper)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("Γ")
+    ax.set_ylabel(f"{key} / t_c")
+    ax.set_title(f"{key} against Γ (single-necked cases)", fontsize=9)
+    ax.legend(fontsize=7)
 
 
 if __name__ == "__main__":

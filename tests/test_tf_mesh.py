@@ -40,3 +40,39 @@ def test_crossing_is_the_last_narrowing_interpolated():
     assert tf_mesh.crossing({"t_f": 4.0, "neck": run["neck"]}, 0.3) is None
     # not yet at t_f (a run still going): the crossings so far
     assert tf_mesh.crossing({"t_f": None, "neck": run["neck"]}, 0.3) == pytest.approx(4.5)
+
+
+@pytest.mark.parametrize("p", [1.0, 2.0, 2.4])
+def test_two_mesh_extrapolation_with_the_right_order_is_exact(p):
+    h = [0.19, 0.136, 0.096]
+    v = [0.8 + 2.5 * x ** p for x in h]
+    assert tf_mesh.two_mesh(h, v, p) == pytest.approx(0.8, abs=1e-12)
+    # a lower assumed order extrapolates further (a larger correction), a higher one less
+    assert tf_mesh.two_mesh(h, v, p - 0.3) < 0.8 < tf_mesh.two_mesh(h, v, p + 0.3)
+    assert tf_mesh.two_mesh(h, [1.0, None, 0.9], p) is None
+    assert tf_mesh.two_mesh(h[:1], v[:1], p) is None
+
+
+def _case(gamma, times, single=True, order=2.0):
+    """A synthetic case: t(h) = times(gamma) + h^order on the three meshes."""
+    runs = [{"vertices": nv, "gamma": gamma, "h": h, "single_neck": single,
+             "t_f": times + 3.0 * h ** order}
+            for nv, h in ((412, 0.19), (800, 0.136), (1600, 0.096))]
+    h = [r["h"] for r in runs]
+    return {"runs": runs, "richardson": {"t_f": tf_mesh.richardson(h, [r["t_f"] for r in runs])},
+            "two_mesh": {"t_f": {e: tf_mesh.two_mesh(h, [r["t_f"] for r in runs], order)
+                                 for e in ("low", "mid", "high")}}}
+
+
+def test_gamma_fit_recovers_the_exponent_of_the_extrapolated_times_only():
+    gammas = [0.5, 0.75, 1.0, 1.5, 2.0]
+    out = {f"G{g}": _case(g, 0.6 * g ** (-2 / 3)) for g in gammas}
+    out["odd shape"] = _case(1.25, 5.0, single=False)  # left out of every fit
+    assert tf_mesh.order_band(out, ["t_f"]) == pytest.approx((2.0, 2.0), rel=1e-6)
+    fits = tf_mesh.gamma_fits(out, ["t_f"])["t_f"]
+    ext = fits["extrapolated, order mid"]
+    assert ext["points"] == 5
+    assert ext["exponent"] == pytest.approx(-2 / 3, abs=1e-9)
+    # the raw times carry the same mesh shift at every Gamma, which flattens their law
+    # (the coarser the mesh, the flatter)
+    assert -2 / 3 + 0.02 < fits["1600 vertices"]["exponent"] < fits["800 vertices"]["exponent"]
