@@ -93,10 +93,15 @@ def order_band(out: dict[str, dict], keys: list[str]) -> tuple[float, float] | N
     return (min(orders), max(orders)) if orders else None
 
 
+def single_necked(out: dict) -> list[dict]:
+    """The cases whose runs all end in the paper's single-necked shape (the ones fitted)."""
+    return [o for o in out.values() if all(r["single_neck"] for r in o["runs"])]
+
+
 def gamma_fits(out: dict, keys: list[str]) -> dict:
     """t ~ Gamma^k over the single-necked cases: per mesh (raw times), the three-mesh
     Richardson values (cases with three meshes) and the two-mesh extrapolation."""
-    cases = [o for o in out.values() if all(r["single_neck"] for r in o["runs"])]
+    cases = single_necked(out)
     fits: dict[str, dict] = {}
     for key in keys:
         fit: dict[str, dict | None] = {}
@@ -171,9 +176,7 @@ def main() -> None:
         runs, conv = o["runs"], o["richardson"]
         h = [r["h"] for r in runs]
         o["two_mesh"] = {}
-        for k in fit_keys:
-            if band is None or len(runs) < 2:
-                continue
+        for k in fit_keys if band is not None and len(runs) >= 2 else []:
             lo, hi = band
             o["two_mesh"][k] = {"order_band": [lo, hi],
                                 "meshes": [r["vertices"] for r in runs[-2:]],
@@ -240,7 +243,7 @@ def gamma_panel(ax, out: dict, fits: dict, key: str) -> None:
     """``key`` against Gamma: each mesh, the three-mesh values, the two-mesh extrapolation
     (bar: the order band),
     the fitted laws and the paper's Gamma^(-2/3)."""
-    cases = [o for o in out.values() if all(r["single_neck"] for r in o["runs"])]
+    cases = single_necked(out)
     meshes = sorted({r["vertices"] for o in cases for r in o["runs"]})
     for k, nv in enumerate(meshes):
         pts = sorted((r["gamma"], r[key]) for o in cases for r in o["runs"]
