@@ -12,8 +12,9 @@ t_s ~ Gamma^-1.48) are drawn through the geometric mean of our points, for the s
 ``--tf`` (``scripts/fig_folding.py``'s JSON) adds the single-necked folding runs that reached
 t_f: the end time t_f, the duration t_f - t_cup, and the paper's t_f ~ Gamma^-2/3 through the
 geometric mean of each. ``--tf-mesh`` (``scripts/tf_mesh.py``'s JSON) adds t_f extrapolated to
-h -> 0 from the two finest meshes of each single-necked case, with bars over the order band and
-its fit.
+h -> 0 from the two finest meshes of each single-necked case, and t_f predicted on the mesh of
+``tf_mesh --predict`` (the paper's 3230 vertices) from the same fitted t(h), each with bars over
+the order band and its fit.
 
 Usage:
     ./mf python scripts/fig_timescales.py \\
@@ -87,20 +88,32 @@ def main() -> None:
                        if r.get("t_f") and r["single_neck"]]}
     if args.tf_mesh.exists():
         tm = json.loads(args.tf_mesh.read_text())
-        ext = sorted((c["runs"][0]["gamma"], c["two_mesh"]["t_f"]) for c in tm["cases"].values()
-                     if all(r["single_neck"] for r in c["runs"])
-                     and c["two_mesh"].get("t_f", {}).get("mid") is not None)
+        cases = [c for c in tm["cases"].values() if all(r["single_neck"] for r in c["runs"])]
         fits = tm.get("gamma_fits", {}).get("t_f", {})
-        band = [fits.get(f"extrapolated, order {e}") for e in ("low", "high")]
+        source = (str(args.tf_mesh.relative_to(ROOT)) if args.tf_mesh.is_relative_to(ROOT)
+                  else str(args.tf_mesh))
+
+        def series(values: list, fit: str) -> dict:
+            """Points (the order band's middle), bars (its ends) and fits of tf_mesh's t_f."""
+            band = [fits.get(f"{fit} {e}") for e in ("low", "high")]
+            return {"source": source, "paper": PAPER["folding_duration"],
+                    "order_band": tm.get("order_band"), "fit": fits.get(f"{fit} mid"),
+                    "exponent_over_order_band": [f["exponent"] for f in band] if all(band)
+                    else None,
+                    "points": [[g, e["mid"]] for g, e in values],
+                    "bars": {g: sorted([e["low"], e["high"]]) for g, e in values}}
+
+        ext = sorted((c["runs"][0]["gamma"], c["two_mesh"]["t_f"]) for c in cases
+                     if c["two_mesh"].get("t_f", {}).get("mid") is not None)
         summary["folding_end_extrapolated"] = {
-            "source": str(args.tf_mesh.relative_to(ROOT)) if args.tf_mesh.is_relative_to(ROOT)
-            else str(args.tf_mesh), "paper": PAPER["folding_duration"],
-            "meshes": sorted({tuple(e[1]["meshes"]) for e in ext}),
-            "order_band": tm.get("order_band"),
-            "fit": fits.get("extrapolated, order mid"),
-            "exponent_over_order_band": [f["exponent"] for f in band] if all(band) else None,
-            "points": [[g, e["mid"]] for g, e in ext],
-            "bars": {g: sorted([e["low"], e["high"]]) for g, e in ext}}
+            **series(ext, "extrapolated, order"),
+            "meshes": sorted({tuple(e[1]["meshes"]) for e in ext})}
+        pred = [c for c in cases if c.get("at_mesh") and c["at_mesh"]["t_f"]["mid"] is not None]
+        if pred:  # t_f on the paper's mesh, from each case's fitted t(h) (tf_mesh --predict)
+            nv = pred[0]["at_mesh"]["vertices"]
+            summary["folding_end_predicted"] = {
+                **series(sorted((c["runs"][0]["gamma"], c["at_mesh"]["t_f"]) for c in pred),
+                         f"at {nv} vertices, order"), "vertices": nv}
     args.json.write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=1))
 
@@ -110,12 +123,14 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.8, 3.8))
+    drawn: set[float] = set()
     for key, marker, color, label in (
             ("t_b", "o", "C0", "$t_b$"), ("smoothing_duration", "s", "C2", "$t_s$"),
             ("cup_duration", "D", "C4", "$t_s$ (cup)"),
             ("folding_duration", "^", "C6", "$t_f$ ($-t_{cup}$)"),
             ("folding_end", "v", "C8", "$t_f$ (end time, one mesh)"),
-            ("folding_end_extrapolated", "P", "k", "$t_f$, $h \\to 0$")):
+            ("folding_end_extrapolated", "P", "k", "$t_f$, $h \\to 0$"),
+            ("folding_end_predicted", "X", "0.45", "$t_f$ predicted on the paper's mesh")):
         s = summary.get(key)
         if s is None:
             continue
@@ -125,7 +140,7 @@ def main() -> None:
         pairs = sorted(pts.items()) if isinstance(pts, dict) else sorted(map(tuple, pts))
         g = np.array([p[0] for p in pairs])
         y = np.array([p[1] for p in pairs])
-        if key in ("smoothing_duration", "folding_end_extrapolated"):
+        if key in ("smoothing_duration", "folding_end_extrapolated", "folding_end_predicted"):
             rng = s["detector_range" if key == "smoothing_duration" else "bars"]
             lo = np.array([rng[x][0] for x in g])
             hi = np.array([rng[x][1] for x in g])
@@ -141,7 +156,8 @@ def main() -> None:
             continue  # the same paper law as the energy detector's t_s
         mid = np.exp(np.mean(np.log(g))), np.exp(np.mean(np.log(y)))
         ax.loglog(g, mid[1] * (g / mid[0]) ** s["paper"], ":", color="0.4", lw=1,
-                  label=f"paper $\\Gamma^{{{s['paper']:.3g}}}$")
+                  label=None if s["paper"] in drawn else f"paper $\\Gamma^{{{s['paper']:.3g}}}$")
+        drawn.add(s["paper"])  # one legend entry per paper law
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(r"$\Gamma$")

@@ -14,15 +14,19 @@ Every case with two or more meshes also gets a two-mesh extrapolation of its nec
 from its two finest meshes with the order taken as known: the band of orders that the
 three-mesh cases observed for any of these times (``--order LO,HI`` sets it instead),
 extrapolated at both ends and at the middle.
-Where a case has three meshes the two estimates can be compared. Over the cases (one Gamma and
-seed each) whose runs all end single-necked, the script fits t ~ Gamma^k to each mesh's raw
-times, to the three-mesh values and to the two-mesh extrapolation (``sweep.power_law``: slope
-and standard error; the two-mesh fit at both ends of the order band gives the band of k).
+Where a case has three meshes the two estimates can be compared. The same fitted t(h) also
+gives each time on a finer mesh that was not run (``--predict VERTICES``, default 3230, the
+paper's mesh; h scaled from the finest mesh as h ~ VERTICES^(-1/2)): t_f there is the paper's
+own quantity, a neck reaching that mesh's resolution, which differs from t* at h -> 0. Over the
+cases (one Gamma and seed each) whose runs all end single-necked, the script fits t ~ Gamma^k
+to each mesh's raw times, to the three-mesh values, to the two-mesh extrapolation and to the
+predicted times (``sweep.power_law``: slope and standard error; the two-mesh fit at both ends
+of the order band gives the band of k).
 
 Usage (each RUN is CASE,VERTICES,JSON,FOLDER: a label, the mesh's vertex count, a fig_folding
 JSON and the run's folder as recorded in it):
     ./mf python scripts/tf_mesh.py RUN [RUN ...] [--radii 0.4,0.3,0.2,0.15] [--order LO,HI] \\
-        [--figure docs/figures/tf_mesh.png] [--json docs/benchmarks/tf_mesh.json]
+        [--predict 3230] [--figure docs/figures/tf_mesh.png] [--json docs/benchmarks/tf_mesh.json]
 """
 
 from __future__ import annotations
@@ -86,6 +90,15 @@ def two_mesh(h: list[float], v: list[float | None], order: float) -> float | Non
     return v[-1] - (v[-2] - v[-1]) * r / (1 - r)
 
 
+def at_mesh(h: list[float], v: list[float | None], order: float, h_new: float) -> float | None:
+    """v at resolution ``h_new`` from v = t* + c h^order through the last two (h, v), h
+    decreasing (None if missing). With the three-mesh order it is the three-point fit's value."""
+    t_star = two_mesh(h, v, order)
+    if t_star is None:
+        return None
+    return t_star + (v[-1] - t_star) * (h_new / h[-1]) ** order
+
+
 def order_band(out: dict[str, dict], keys: list[str]) -> tuple[float, float] | None:
     """The lowest and highest order that the three-mesh cases observed for any of ``keys``."""
     orders = [c["richardson"][k]["order"] for c in out.values() for k in keys
@@ -117,6 +130,15 @@ def gamma_fits(out: dict, keys: list[str]) -> dict:
                          if o["two_mesh"].get(key) and o["two_mesh"][key][end] is not None)
             fit[f"extrapolated, order {end}"] = power_law([p[0] for p in pts],
                                                           [p[1] for p in pts])
+        predicted = [o for o in cases if o.get("at_mesh")]
+        for which in ("three-mesh", "low", "mid", "high") if predicted else ():
+            pts = sorted((o["runs"][0]["gamma"], o["at_mesh"][key][which]) for o in predicted
+                         if o["at_mesh"][key][which] is not None)
+            if pts:
+                nv = predicted[0]["at_mesh"]["vertices"]
+                label = "three-mesh" if which == "three-mesh" else f"order {which}"
+                fit[f"at {nv} vertices, {label}"] = power_law([p[0] for p in pts],
+                                                             [p[1] for p in pts])
         fits[key] = fit
     return fits
 
@@ -128,10 +150,15 @@ def main() -> None:
     ap.add_argument("--order", default=None,
                     help="LO,HI: the order band of the two-mesh extrapolation (default: the "
                     "orders the three-mesh cases observed)")
+    ap.add_argument("--predict", type=int, default=3230,
+                    help="VERTICES: the mesh to predict each time on from its fitted t(h) "
+                    "(default: 3230, the paper's mesh)")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "tf_mesh.png")
     ap.add_argument("--json", type=Path, default=ROOT / "docs" / "benchmarks" / "tf_mesh.json")
     args = ap.parse_args()
     radii = [float(v) for v in args.radii.split(",")]
+    if args.predict <= 0:
+        raise SystemExit(f"tf_mesh: --predict {args.predict}: a vertex count must be positive")
     cases: dict[str, list[dict]] = {}
     loaded: dict[str, dict] = {}
     for spec in args.runs:
@@ -182,6 +209,16 @@ def main() -> None:
                                 "meshes": [r["vertices"] for r in runs[-2:]],
                                 **{end: two_mesh(h, [r[k] for r in runs], p) for end, p in
                                    (("low", lo), ("mid", 0.5 * (lo + hi)), ("high", hi))}}
+        if o["two_mesh"]:
+            h_new = h[-1] * (runs[-1]["vertices"] / args.predict) ** 0.5
+            o["at_mesh"] = {"vertices": args.predict, "h": h_new}
+            for k in fit_keys:
+                v = [r[k] for r in runs]
+                lo, hi = band
+                o["at_mesh"][k] = {
+                    "three-mesh": at_mesh(h, v, conv[k]["order"], h_new) if conv.get(k) else None,
+                    **{end: at_mesh(h, v, p, h_new) for end, p in
+                       (("low", lo), ("mid", 0.5 * (lo + hi)), ("high", hi))}}
         print(f"{case}:")
         for r in runs:
             print(f"  {r['vertices']:5d} vertices (h {r['h']:.4f}): " + ", ".join(
@@ -195,6 +232,12 @@ def main() -> None:
                 print(f"  {k}: two-mesh ({e['meshes'][0]}/{e['meshes'][1]}), order "
                       f"{e['order_band'][0]:.2f}-{e['order_band'][1]:.2f}: {e['mid']:.4f} "
                       f"({e['high']:.4f} - {e['low']:.4f})")
+        if o.get("at_mesh") and o["at_mesh"]["t_f"]["mid"] is not None:
+            a = o["at_mesh"]
+            three = a["t_f"]["three-mesh"]
+            print(f"  t_f at {a['vertices']} vertices (h {a['h']:.4f}): "
+                  + (f"{three:.4f} (three-mesh), " if three is not None else "")
+                  + f"{a['t_f']['mid']:.4f} ({a['t_f']['high']:.4f} - {a['t_f']['low']:.4f})")
     fits = gamma_fits(out, fit_keys)
     for k, fit in fits.items():
         for which, f in fit.items():
@@ -211,8 +254,10 @@ def main() -> None:
     fig, axes = plt.subplots(nrow, ncol, figsize=(5.5 * ncol, 4.2 * nrow), squeeze=False)
     for ax in axes.flat[len(out) + 1:]:
         ax.set_visible(False)
+    meshes = sorted({r["vertices"] for o in out.values() for r in o["runs"]})
     for ax, (case, o) in zip(axes.flat, out.items(), strict=False):
-        for k, r in enumerate(o["runs"]):
+        for r in o["runs"]:
+            k = meshes.index(r["vertices"])  # one colour per mesh in every panel
             t = np.array(r["neck"]["t"])
             rn = neck_radii(r["neck"])
             ax.plot(t, rn, ".-", ms=3, lw=0.8, color=f"C{k}",
@@ -239,18 +284,25 @@ def main() -> None:
                                      "gamma_fits": fits, "paper": -2 / 3}, indent=1) + "\n")
 
 
+def band_bars(values: list) -> np.ndarray:
+    """Error bars (below, above) of (Gamma, {low, mid, high}) points: mid to either end."""
+    return np.array([[e["mid"] - min(e["low"], e["high"]) for _, e in values],
+                     [max(e["low"], e["high"]) - e["mid"] for _, e in values]])
+
+
 def gamma_panel(ax, out: dict, fits: dict, key: str) -> None:
-    """``key`` against Gamma: each mesh, the three-mesh values, the two-mesh extrapolation
-    (bar: the order band),
-    the fitted laws and the paper's Gamma^(-2/3)."""
+    """``key`` against Gamma: each mesh, the three-mesh values, the two-mesh extrapolation and
+    the prediction on the ``--predict`` mesh (bars: the order band), the fitted laws and the
+    paper's Gamma^(-2/3)."""
     cases = single_necked(out)
-    meshes = sorted({r["vertices"] for o in cases for r in o["runs"]})
+    meshes = sorted({r["vertices"] for o in out.values() for r in o["runs"]})  # as the panels
     for k, nv in enumerate(meshes):
         pts = sorted((r["gamma"], r[key]) for o in cases for r in o["runs"]
                      if r["vertices"] == nv and r[key] is not None)
         f = fits[key].get(f"{nv} vertices")
         lab = f"{nv} v" + (f": k = {f['exponent']:.2f} ± {f['stderr']:.2f}" if f else "")
-        ax.plot(*zip(*pts, strict=True), "o", ms=5, color=f"C{k}", label=lab)
+        if pts:
+            ax.plot(*zip(*pts, strict=True), "o", ms=5, color=f"C{k}", label=lab)
     three = sorted((o["runs"][0]["gamma"], o["richardson"][key]["extrapolated"]) for o in cases
                    if o["richardson"].get(key))
     if three:
@@ -261,17 +313,31 @@ def gamma_panel(ax, out: dict, fits: dict, key: str) -> None:
     if ext:
         g = np.array([e[0] for e in ext])
         mid = np.array([e[1]["mid"] for e in ext])
-        err = np.array([[e[1]["mid"] - e[1]["low"] for e in ext],
-                        [e[1]["high"] - e[1]["mid"] for e in ext]])
+        err = band_bars(ext)
         f = fits[key].get("extrapolated, order mid")
         lab = "extrapolated (2 finest)" + (
             f": k = {f['exponent']:.2f} ± {f['stderr']:.2f}" if f else "")
-        ax.errorbar(g, mid, yerr=np.abs(err), fmt="s", ms=5, color="k", capsize=3, label=lab)
+        ax.errorbar(g, mid, yerr=err, fmt="s", ms=5, color="k", capsize=3, label=lab)
         gg = np.geomspace(g.min(), g.max(), 20)
         if f:
             ax.plot(gg, f["prefactor"] * gg ** f["exponent"], "k-", lw=0.8)
         ax.plot(gg, mid[np.argmin(np.abs(g - 1))] * gg ** (-2 / 3), "k:", lw=0.8,
                 label="Γ^(-2/3) (paper)")
+    pcases = [o for o in cases if o.get("at_mesh") and o["at_mesh"][key]["mid"] is not None]
+    pred = sorted((o["runs"][0]["gamma"], o["at_mesh"][key]) for o in pcases)
+    if pred:
+        nv = pcases[0]["at_mesh"]["vertices"]
+        g = np.array([e[0] for e in pred])
+        mid = np.array([e[1]["mid"] for e in pred])
+        err = band_bars(pred)
+        f = fits[key].get(f"at {nv} vertices, order mid")
+        lab = f"predicted at {nv} v" + (
+            f": k = {f['exponent']:.2f} ± {f['stderr']:.2f}" if f else "")
+        ax.errorbar(g, mid, yerr=err, fmt="^", ms=5, mfc="none", color="0.4", capsize=3,
+                    label=lab)
+        if f:
+            gg = np.geomspace(g.min(), g.max(), 20)
+            ax.plot(gg, f["prefactor"] * gg ** f["exponent"], "-", color="0.4", lw=0.8)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("Γ")

@@ -53,15 +53,33 @@ def test_two_mesh_extrapolation_with_the_right_order_is_exact(p):
     assert tf_mesh.two_mesh(h[:1], v[:1], p) is None
 
 
+@pytest.mark.parametrize("p", [1.0, 2.0, 2.4])
+def test_time_on_a_finer_mesh_follows_the_fitted_law(p):
+    h = [0.19, 0.136, 0.096]
+    v = [0.8 + 2.5 * x ** p for x in h]
+    assert tf_mesh.at_mesh(h, v, p, 0.068) == pytest.approx(0.8 + 2.5 * 0.068 ** p, rel=1e-12)
+    # at the finest mesh it returns that mesh's value whatever the order; h -> 0 gives t*
+    assert tf_mesh.at_mesh(h, v, p + 0.5, h[-1]) == pytest.approx(v[-1], rel=1e-12)
+    assert tf_mesh.at_mesh(h, v, p, 0.0) == pytest.approx(tf_mesh.two_mesh(h, v, p), rel=1e-12)
+    # a wrong order moves the value on a nearby mesh far less than it moves t*
+    near = abs(tf_mesh.at_mesh(h, v, p - 0.3, 0.068) - tf_mesh.at_mesh(h, v, p, 0.068))
+    assert near < 0.5 * abs(tf_mesh.two_mesh(h, v, p - 0.3) - 0.8)
+    assert tf_mesh.at_mesh(h, [1.0, 0.9, None], p, 0.068) is None
+
+
 def _case(gamma, times, single=True, order=2.0):
     """A synthetic case: t(h) = times(gamma) + h^order on the three meshes."""
     runs = [{"vertices": nv, "gamma": gamma, "h": h, "single_neck": single,
              "t_f": times + 3.0 * h ** order}
             for nv, h in ((412, 0.19), (800, 0.136), (1600, 0.096))]
     h = [r["h"] for r in runs]
-    return {"runs": runs, "richardson": {"t_f": tf_mesh.richardson(h, [r["t_f"] for r in runs])},
-            "two_mesh": {"t_f": {e: tf_mesh.two_mesh(h, [r["t_f"] for r in runs], order)
-                                 for e in ("low", "mid", "high")}}}
+    v = [r["t_f"] for r in runs]
+    return {"runs": runs, "richardson": {"t_f": tf_mesh.richardson(h, v)},
+            "two_mesh": {"t_f": {e: tf_mesh.two_mesh(h, v, order)
+                                 for e in ("low", "mid", "high")}},
+            "at_mesh": {"vertices": 3230, "h": 0.068,
+                        "t_f": {e: tf_mesh.at_mesh(h, v, order, 0.068)
+                                for e in ("three-mesh", "low", "mid", "high")}}}
 
 
 def test_gamma_fit_recovers_the_exponent_of_the_extrapolated_times_only():
@@ -76,3 +94,18 @@ def test_gamma_fit_recovers_the_exponent_of_the_extrapolated_times_only():
     # the raw times carry the same mesh shift at every Gamma, which flattens their law
     # (the coarser the mesh, the flatter)
     assert -2 / 3 + 0.02 < fits["1600 vertices"]["exponent"] < fits["800 vertices"]["exponent"]
+    # the predicted times on a finer mesh carry a smaller shift: between the finest and the limit
+    at = fits["at 3230 vertices, order mid"]
+    assert at["points"] == 5
+    assert -2 / 3 < at["exponent"] < fits["1600 vertices"]["exponent"]
+    shifted = tf_mesh.power_law(gammas, [0.6 * g ** (-2 / 3) + 3.0 * 0.068 ** 2 for g in gammas])
+    assert at["exponent"] == pytest.approx(shifted["exponent"], abs=1e-9)
+
+
+def test_band_bars_reach_from_the_middle_to_either_end_of_the_band():
+    # the order band's low end can give the larger or the smaller value
+    values = [(1.0, {"low": 0.9, "mid": 1.0, "high": 1.2}),
+              (2.0, {"low": 0.7, "mid": 0.6, "high": 0.55})]
+    bars = tf_mesh.band_bars(values)
+    assert bars[0].tolist() == pytest.approx([0.1, 0.05])  # below the middle
+    assert bars[1].tolist() == pytest.approx([0.2, 0.1])  # above it
