@@ -17,7 +17,9 @@ extrapolated at both ends and at the middle.
 Where a case has three meshes the two estimates can be compared. The same fitted t(h) also
 gives each time on a finer mesh that was not run (``--predict VERTICES``, default 3230, the
 paper's mesh; h scaled from the finest mesh as h ~ VERTICES^(-1/2)): t_f there is the paper's
-own quantity, a neck reaching that mesh's resolution, which differs from t* at h -> 0. Over the
+own quantity, a neck reaching that mesh's resolution, which differs from t* at h -> 0. The
+JSON's ``backtest`` checks the step where the answer is known: each three-mesh case's finest
+t_f predicted from its two coarser meshes, against the run. Over the
 cases (one Gamma and seed each) whose runs all end single-necked, the script fits t ~ Gamma^k
 to each mesh's raw times, to the three-mesh values, to the two-mesh extrapolation and to the
 predicted times (``sweep.power_law``: slope and standard error; the two-mesh fit at both ends
@@ -97,6 +99,36 @@ def at_mesh(h: list[float], v: list[float | None], order: float, h_new: float) -
     if t_star is None:
         return None
     return t_star + (v[-1] - t_star) * (h_new / h[-1]) ** order
+
+
+def band_orders(band: tuple[float, float]) -> list[tuple[str, float]]:
+    """The orders at which every band estimate is made: its low end, middle and high end."""
+    lo, hi = band
+    return [("low", lo), ("mid", 0.5 * (lo + hi)), ("high", hi)]
+
+
+def backtest(out: dict, band: tuple[float, float], key: str = "t_f") -> dict | None:
+    """The prediction checked where the answer is known: each single-necked three-mesh case's
+    finest-mesh ``key`` predicted from its two coarser meshes alone (:func:`at_mesh` over the
+    order band, h scaled as for ``--predict``), against the value run; and the Gamma fit of
+    the predicted values against that of the run ones."""
+    rows = []
+    for o in single_necked(out):
+        runs = o["runs"]
+        if len(runs) != 3 or any(r[key] is None for r in runs):
+            continue
+        h, v = [r["h"] for r in runs[:2]], [r[key] for r in runs[:2]]
+        h_new = h[1] * (runs[1]["vertices"] / runs[2]["vertices"]) ** 0.5
+        pred = {end: at_mesh(h, v, p, h_new) for end, p in band_orders(band)}
+        rows.append({"gamma": runs[0]["gamma"], "vertices": runs[2]["vertices"],
+                     "run": runs[2][key], **pred, "error_mid": pred["mid"] / runs[2][key] - 1})
+    if len(rows) < 2:
+        return None
+    g = [r["gamma"] for r in rows]
+    return {"key": key, "cases": rows,
+            "fit_run": power_law(g, [r["run"] for r in rows]),
+            **{f"fit_predicted_{end}": power_law(g, [r[end] for r in rows])
+               for end in ("low", "mid", "high")}}
 
 
 def order_band(out: dict[str, dict], keys: list[str]) -> tuple[float, float] | None:
@@ -207,18 +239,16 @@ def main() -> None:
             lo, hi = band
             o["two_mesh"][k] = {"order_band": [lo, hi],
                                 "meshes": [r["vertices"] for r in runs[-2:]],
-                                **{end: two_mesh(h, [r[k] for r in runs], p) for end, p in
-                                   (("low", lo), ("mid", 0.5 * (lo + hi)), ("high", hi))}}
+                                **{end: two_mesh(h, [r[k] for r in runs], p)
+                                   for end, p in band_orders(band)}}
         if o["two_mesh"]:
             h_new = h[-1] * (runs[-1]["vertices"] / args.predict) ** 0.5
             o["at_mesh"] = {"vertices": args.predict, "h": h_new}
             for k in fit_keys:
                 v = [r[k] for r in runs]
-                lo, hi = band
                 o["at_mesh"][k] = {
                     "three-mesh": at_mesh(h, v, conv[k]["order"], h_new) if conv.get(k) else None,
-                    **{end: at_mesh(h, v, p, h_new) for end, p in
-                       (("low", lo), ("mid", 0.5 * (lo + hi)), ("high", hi))}}
+                    **{end: at_mesh(h, v, p, h_new) for end, p in band_orders(band)}}
         print(f"{case}:")
         for r in runs:
             print(f"  {r['vertices']:5d} vertices (h {r['h']:.4f}): " + ", ".join(
@@ -239,6 +269,12 @@ def main() -> None:
                   + (f"{three:.4f} (three-mesh), " if three is not None else "")
                   + f"{a['t_f']['mid']:.4f} ({a['t_f']['high']:.4f} - {a['t_f']['low']:.4f})")
     fits = gamma_fits(out, fit_keys)
+    check = backtest(out, band) if band is not None else None
+    if check:
+        print("backtest, the finest mesh's t_f predicted from the two coarser: " + ", ".join(
+            f"Gamma {r['gamma']:g} {r['error_mid']:+.1%}" for r in check["cases"])
+            + f"; k {check['fit_predicted_mid']['exponent']:.3f} predicted, "
+            f"{check['fit_run']['exponent']:.3f} run")
     for k, fit in fits.items():
         for which, f in fit.items():
             if f:
@@ -281,7 +317,8 @@ def main() -> None:
             del r["neck"]  # it is in the JSON it came from
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps({"radii": radii, "order_band": band, "cases": out,
-                                     "gamma_fits": fits, "paper": -2 / 3}, indent=1) + "\n")
+                                     "gamma_fits": fits, "backtest": check, "paper": -2 / 3},
+                                    indent=1) + "\n")
 
 
 def band_bars(values: list) -> np.ndarray:

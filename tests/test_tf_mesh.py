@@ -109,3 +109,21 @@ def test_band_bars_reach_from_the_middle_to_either_end_of_the_band():
     bars = tf_mesh.band_bars(values)
     assert bars[0].tolist() == pytest.approx([0.1, 0.05])  # below the middle
     assert bars[1].tolist() == pytest.approx([0.2, 0.1])  # above it
+
+
+def test_backtest_predicts_the_finest_mesh_from_the_coarser_two():
+    # t(h) = t* + 3 h^2 exactly: at the right order the finest mesh is predicted exactly
+    gammas = [0.5, 1.0, 2.0]
+    out = {f"G{g}": _case(g, 0.6 * g ** (-2 / 3)) for g in gammas}
+    out["odd shape"] = _case(1.25, 5.0, single=False)  # left out
+    check = tf_mesh.backtest(out, (2.0, 2.0))
+    assert [r["gamma"] for r in check["cases"]] == gammas
+    # h scaled from 800 to 1600 vertices as V^(-1/2): 0.136/sqrt(2) = 0.0962, not the 0.096 run
+    for r in check["cases"]:
+        assert r["mid"] == pytest.approx(r["run"] - 3.0 * 0.096 ** 2 + 3.0 * 0.0962 ** 2, abs=1e-4)
+    assert check["fit_predicted_mid"]["exponent"] == pytest.approx(
+        check["fit_run"]["exponent"], abs=2e-3)
+    # a band around the right order brackets the run: a lower order predicts earlier, a higher later
+    wide = tf_mesh.backtest(out, (1.0, 3.0))
+    assert all(r["low"] < r["run"] < r["high"] for r in wide["cases"])
+    assert tf_mesh.backtest({"G1": out["G1.0"]}, (2.0, 2.0)) is None  # one case: no fit
