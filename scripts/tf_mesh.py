@@ -101,6 +101,17 @@ def at_mesh(h: list[float], v: list[float | None], order: float, h_new: float) -
     return t_star + (v[-1] - t_star) * (h_new / h[-1]) ** order
 
 
+def fit_pairs(pts: list[tuple[float, float]]) -> dict | None:
+    """t ~ Gamma^k through (Gamma, t) pairs (``sweep.power_law``)."""
+    return power_law([p[0] for p in pts], [p[1] for p in pts])
+
+
+def finer_h(h: float, vertices: int, target: int) -> float:
+    """The resolution of a ``target``-vertex mesh, scaled from one of ``vertices`` with h
+    (h ~ vertices^(-1/2))."""
+    return h * (vertices / target) ** 0.5
+
+
 def band_orders(band: tuple[float, float]) -> list[tuple[str, float]]:
     """The orders at which every band estimate is made: its low end, middle and high end."""
     lo, hi = band
@@ -118,7 +129,7 @@ def backtest(out: dict, band: tuple[float, float], key: str = "t_f") -> dict | N
         if len(runs) != 3 or any(r[key] is None for r in runs):
             continue
         h, v = [r["h"] for r in runs[:2]], [r[key] for r in runs[:2]]
-        h_new = h[1] * (runs[1]["vertices"] / runs[2]["vertices"]) ** 0.5
+        h_new = finer_h(h[1], runs[1]["vertices"], runs[2]["vertices"])
         pred = {end: at_mesh(h, v, p, h_new) for end, p in band_orders(band)}
         rows.append({"gamma": runs[0]["gamma"], "vertices": runs[2]["vertices"],
                      "run": runs[2][key], **pred, "error_mid": pred["mid"] / runs[2][key] - 1})
@@ -153,15 +164,14 @@ def gamma_fits(out: dict, keys: list[str]) -> dict:
         for nv in sorted({r["vertices"] for o in cases for r in o["runs"]}):
             pts = sorted((r["gamma"], r[key]) for o in cases for r in o["runs"]
                          if r["vertices"] == nv and r[key] is not None)
-            fit[f"{nv} vertices"] = power_law([p[0] for p in pts], [p[1] for p in pts])
+            fit[f"{nv} vertices"] = fit_pairs(pts)
         pts = sorted((o["runs"][0]["gamma"], o["richardson"][key]["extrapolated"]) for o in cases
                      if o["richardson"].get(key))
-        fit["three-mesh Richardson"] = power_law([p[0] for p in pts], [p[1] for p in pts])
+        fit["three-mesh Richardson"] = fit_pairs(pts)
         for end in ("low", "mid", "high"):
             pts = sorted((o["runs"][0]["gamma"], o["two_mesh"][key][end]) for o in cases
                          if o["two_mesh"].get(key) and o["two_mesh"][key][end] is not None)
-            fit[f"extrapolated, order {end}"] = power_law([p[0] for p in pts],
-                                                          [p[1] for p in pts])
+            fit[f"extrapolated, order {end}"] = fit_pairs(pts)
         predicted = [o for o in cases if o.get("at_mesh")]
         for which in ("three-mesh", "low", "mid", "high") if predicted else ():
             pts = sorted((o["runs"][0]["gamma"], o["at_mesh"][key][which]) for o in predicted
@@ -169,8 +179,7 @@ def gamma_fits(out: dict, keys: list[str]) -> dict:
             if pts:
                 nv = predicted[0]["at_mesh"]["vertices"]
                 label = "three-mesh" if which == "three-mesh" else f"order {which}"
-                fit[f"at {nv} vertices, {label}"] = power_law([p[0] for p in pts],
-                                                             [p[1] for p in pts])
+                fit[f"at {nv} vertices, {label}"] = fit_pairs(pts)
         fits[key] = fit
     return fits
 
@@ -236,13 +245,12 @@ def main() -> None:
         h = [r["h"] for r in runs]
         o["two_mesh"] = {}
         for k in fit_keys if band is not None and len(runs) >= 2 else []:
-            lo, hi = band
-            o["two_mesh"][k] = {"order_band": [lo, hi],
+            o["two_mesh"][k] = {"order_band": list(band),
                                 "meshes": [r["vertices"] for r in runs[-2:]],
                                 **{end: two_mesh(h, [r[k] for r in runs], p)
                                    for end, p in band_orders(band)}}
         if o["two_mesh"]:
-            h_new = h[-1] * (runs[-1]["vertices"] / args.predict) ** 0.5
+            h_new = finer_h(h[-1], runs[-1]["vertices"], args.predict)
             o["at_mesh"] = {"vertices": args.predict, "h": h_new}
             for k in fit_keys:
                 v = [r[k] for r in runs]
@@ -327,6 +335,19 @@ def band_bars(values: list) -> np.ndarray:
                      [max(e["low"], e["high"]) - e["mid"] for _, e in values]])
 
 
+def band_series(ax, values: list, fit: dict | None, label: str, **style) -> tuple:
+    """Draw (Gamma, {low, mid, high}) points with their order-band bars and their fitted law;
+    returns Gamma, the middles and the Gamma grid of the law."""
+    g = np.array([e[0] for e in values])
+    mid = np.array([e[1]["mid"] for e in values])
+    lab = label + (f": k = {fit['exponent']:.2f} ± {fit['stderr']:.2f}" if fit else "")
+    ax.errorbar(g, mid, yerr=band_bars(values), ms=5, capsize=3, label=lab, **style)
+    gg = np.geomspace(g.min(), g.max(), 20)
+    if fit:
+        ax.plot(gg, fit["prefactor"] * gg ** fit["exponent"], "-", color=style["color"], lw=0.8)
+    return g, mid, gg
+
+
 def gamma_panel(ax, out: dict, fits: dict, key: str) -> None:
     """``key`` against Gamma: each mesh, the three-mesh values, the two-mesh extrapolation and
     the prediction on the ``--predict`` mesh (bars: the order band), the fitted laws and the
@@ -348,33 +369,16 @@ def gamma_panel(ax, out: dict, fits: dict, key: str) -> None:
     ext = sorted((o["runs"][0]["gamma"], o["two_mesh"][key]) for o in cases
                  if o["two_mesh"].get(key) and o["two_mesh"][key]["mid"] is not None)
     if ext:
-        g = np.array([e[0] for e in ext])
-        mid = np.array([e[1]["mid"] for e in ext])
-        err = band_bars(ext)
-        f = fits[key].get("extrapolated, order mid")
-        lab = "extrapolated (2 finest)" + (
-            f": k = {f['exponent']:.2f} ± {f['stderr']:.2f}" if f else "")
-        ax.errorbar(g, mid, yerr=err, fmt="s", ms=5, color="k", capsize=3, label=lab)
-        gg = np.geomspace(g.min(), g.max(), 20)
-        if f:
-            ax.plot(gg, f["prefactor"] * gg ** f["exponent"], "k-", lw=0.8)
+        g, mid, gg = band_series(ax, ext, fits[key].get("extrapolated, order mid"),
+                                 "extrapolated (2 finest)", fmt="s", color="k")
         ax.plot(gg, mid[np.argmin(np.abs(g - 1))] * gg ** (-2 / 3), "k:", lw=0.8,
                 label="Γ^(-2/3) (paper)")
     pcases = [o for o in cases if o.get("at_mesh") and o["at_mesh"][key]["mid"] is not None]
     pred = sorted((o["runs"][0]["gamma"], o["at_mesh"][key]) for o in pcases)
     if pred:
         nv = pcases[0]["at_mesh"]["vertices"]
-        g = np.array([e[0] for e in pred])
-        mid = np.array([e[1]["mid"] for e in pred])
-        err = band_bars(pred)
-        f = fits[key].get(f"at {nv} vertices, order mid")
-        lab = f"predicted at {nv} v" + (
-            f": k = {f['exponent']:.2f} ± {f['stderr']:.2f}" if f else "")
-        ax.errorbar(g, mid, yerr=err, fmt="^", ms=5, mfc="none", color="0.4", capsize=3,
-                    label=lab)
-        if f:
-            gg = np.geomspace(g.min(), g.max(), 20)
-            ax.plot(gg, f["prefactor"] * gg ** f["exponent"], "-", color="0.4", lw=0.8)
+        band_series(ax, pred, fits[key].get(f"at {nv} vertices, order mid"),
+                    f"predicted at {nv} v", fmt="^", color="0.4", mfc="none")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("Γ")
