@@ -2,6 +2,7 @@
 
     ./mf python scripts/bench_adaptive.py ADAPTIVE_RUN REFERENCE_RUN [REFERENCE_RUN ...]
         [--json docs/benchmarks/bench_adaptive.json] [--label NAME] [--figure FILE.png]
+        [--converged [--within 0.02]] [--series FILE.png]
 
 Each argument is a finished run folder (``./mf run collapse --out ...``). For every reference
 the table gives steps, solves and wall time to the common end time, t_b, t_s (membrane_fem.
@@ -9,7 +10,18 @@ analysis), E_b at the end, and the largest relative E_b difference over the run 
 series interpolated onto the reference's times), against the adaptive run. The numbers come
 from the runs' own ``timeseries.csv`` and ``status.json``; the JSON entry ``--label`` is
 added to (or replaced in) the file, so several meshes share one table. ``--figure`` draws the
-frame nearest to the common end time of every run side by side (whole shape and cut half).
+frame nearest to the common end time of every run side by side (whole shape and cut half);
+``--series`` draws E_b(t) and dt(t) of every run, with t_b marked.
+
+``--converged``: the references are fixed-step runs (``time.adaptive = false``), each with its
+own ``time.dt`` (read from its ``scene.toml``). t_b and E_b at the common end are extrapolated
+to dt -> 0 from v(dt) = v* + c dt^p: three-point Richardson over the three shortest steps
+(observed p; ``tf_mesh.richardson``, only when the differences shrink and keep their sign), or
+with two runs the scheme's nominal order (2 for ``extrapolated``, 1 for ``euler``). Every run,
+the error-controlled one included, gets its relative error against v*, and the fitted law
+gives the longest fixed step within ``--within`` (default 2%) of v* for both quantities and
+its step count t_end / dt: the fixed step of equal accuracy that the step ratio is taken
+against. A quantity whose fixed-step values do not converge gets no v* (and says why).
 """
 
 from __future__ import annotations
@@ -17,11 +29,15 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from membrane_fem import analysis
+
+sys.path.insert(0, str(Path(__file__).parent))
+from tf_mesh import richardson, two_mesh  # noqa: E402  (the same extrapolation as the meshes')
 
 
 def summary(folder: Path, t_end: float) -> dict:
@@ -41,6 +57,68 @@ def summary(folder: Path, t_end: float) -> dict:
             "scheme": "extrapolated" if 'scheme = "extrapolated"' in scene else "euler"}
 
 
+def fixed_dt(folder: Path) -> float:
+    """``time.dt`` of a fixed-step run (its ``scene.toml``); refuses an error-controlled one."""
+    scene = tomllib.loads((folder / "scene.toml").read_text())
+    time = scene.get("time", {})
+    if time.get("tolerance", 0.0) or time.get("adaptive", True):
+        raise SystemExit(f"{folder}: --converged needs fixed-step references "
+                         "(time.adaptive = false, no time.tolerance)")
+    return float(time["dt"])
+
+
+def converged(dts: list[float], values: list[float | None], order: float) -> dict:
+    """v* and p of v(dt) = v* + c dt^p (``dts`` decreasing): Richardson through the three
+    shortest steps, or the nominal ``order`` through two; ``{"why": ...}`` if neither applies."""
+    if any(v is None for v in values[-3:]):
+        return {"why": "missing in a fixed-step run"}
+    if len(dts) >= 3:
+        r = richardson(dts[-3:], values[-3:])
+        if r is None:
+            return {"why": "the three shortest steps do not converge (differences grow or "
+                           "change sign)", "values": values[-3:]}
+        return {"value": r["extrapolated"], "order": r["order"], "from": "three steps"}
+    if len(dts) == 2:
+        return {"value": two_mesh(dts, values, order), "order": order,
+                "from": "two steps, nominal order"}
+    return {"why": "needs two or more fixed-step runs"}
+
+
+def longest_within(dts: list[float], values: list[float], conv: dict, within: float) -> float:
+    """The fixed step at which c dt^p (fitted through the shortest step) is ``within`` of v*."""
+    err = abs(values[-1] / conv["value"] - 1.0)
+    if err == 0.0:
+        return dts[-1]
+    return dts[-1] * (within / err) ** (1.0 / conv["order"])
+
+
+def equal_accuracy(adaptive: Path, refs: list[Path], t_end: float, within: float) -> dict:
+    """``--converged``: v*, every run's error against it and the fixed step of equal accuracy."""
+    runs = sorted(((fixed_dt(r), summary(r, t_end)) for r in refs), key=lambda x: -x[0])
+    dts = [d for d, _ in runs]
+    a = summary(adaptive, t_end)
+    order = 2.0 if runs[-1][1]["scheme"] == "extrapolated" else 1.0
+    out: dict = {"t_end": t_end, "within": within, "fixed_dts": dts, "quantities": {}}
+    need = []
+    for key in ("t_b", "E_b_end"):
+        values = [s[key] for _, s in runs]
+        conv = converged(dts, values, order)
+        q: dict = {"fixed": values, "adaptive": a[key], **conv}
+        if "value" in conv:
+            q["fixed_rel_err"] = [v / conv["value"] - 1.0 for v in values]
+            q["adaptive_rel_err"] = (None if a[key] is None else a[key] / conv["value"] - 1.0)
+            q["dt_within"] = longest_within(dts, values, conv, within)
+            need.append(q["dt_within"])
+        out["quantities"][key] = q
+    out["adaptive_steps"] = a["steps_to_t_end"]
+    out["fixed_steps"] = [s["steps_to_t_end"] for _, s in runs]
+    if len(need) == 2:
+        out["dt_within_both"] = min(need)
+        out["fixed_steps_within"] = t_end / min(need)
+        out["step_ratio_equal_accuracy"] = out["fixed_steps_within"] / max(a["steps_to_t_end"], 1)
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("adaptive", type=Path)
@@ -48,7 +126,14 @@ def main() -> int:
     ap.add_argument("--json", type=Path, default=Path("docs/benchmarks/bench_adaptive.json"))
     ap.add_argument("--label", default=None)
     ap.add_argument("--figure", type=Path, default=None)
+    ap.add_argument("--series", type=Path, default=None, help="E_b(t) and dt(t) of every run")
+    ap.add_argument("--converged", action="store_true",
+                    help="extrapolate t_b and E_b(end) over the fixed-step references' dt")
+    ap.add_argument("--within", type=float, default=0.02,
+                    help="relative accuracy of the fixed step of equal accuracy (--converged)")
     args = ap.parse_args()
+    if not 0.0 < args.within < 1.0:
+        ap.error(f"--within must be in (0, 1), got {args.within}")
     ad_ts = analysis.read_timeseries(args.adaptive)
     entries = []
     for ref in args.references:
@@ -74,12 +159,59 @@ def main() -> int:
               f"{100 * entry['E_b_max_rel_diff']:.2f}%")
     table = json.loads(args.json.read_text()) if args.json.exists() else {}
     table[args.label or args.adaptive.name] = entries
+    if args.converged:
+        t_end = min(e["t_end"] for e in entries)
+        eq = equal_accuracy(args.adaptive, args.references, t_end, args.within)
+        table[(args.label or args.adaptive.name) + "_equal_accuracy"] = eq
+        for key, q in eq["quantities"].items():
+            if "value" not in q:
+                print(f"{key}: no dt -> 0 value: {q['why']}")
+                continue
+            errs = ", ".join(f"{d:.3g}: {100 * e:+.2f}%"
+                             for d, e in zip(eq["fixed_dts"], q["fixed_rel_err"], strict=True))
+            ad = q["adaptive_rel_err"]
+            print(f"{key}: dt -> 0 {q['value']:.5g} (order {q['order']:.2f}, {q['from']}); "
+                  f"fixed {errs}; adaptive "
+                  f"{'-' if ad is None else f'{100 * ad:+.2f}%'}; within "
+                  f"{100 * args.within:g}% from dt <= {q['dt_within']:.3g}")
+        if "fixed_steps_within" in eq:
+            print(f"fixed step of equal accuracy {eq['dt_within_both']:.3g}: "
+                  f"{eq['fixed_steps_within']:.0f} steps to t = {t_end:.4g} against "
+                  f"{eq['adaptive_steps']} error-controlled "
+                  f"({eq['step_ratio_equal_accuracy']:.2f}x)")
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(table, indent=2) + "\n")
     if args.figure:
         t_end = min(e["t_end"] for e in entries)
         end_shapes([args.adaptive, *args.references], t_end, args.figure)
+    if args.series:
+        series([args.adaptive, *args.references], args.series)
     return 0
+
+
+def series(runs: list[Path], figure: Path) -> None:
+    """E_b(t) and dt(t) of each run (t_b marked), labelled with its steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_e, ax_d) = plt.subplots(1, 2, figsize=(10, 3.6))
+    for run in runs:
+        ts = analysis.read_timeseries(run)
+        (line,) = ax_e.plot(ts["t"], ts["E_b"], lw=1,
+                            label=f"{run.name} ({len(ts['t']) - 1} steps)")
+        ax_d.semilogy(ts["t"], ts["dt"], lw=1, color=line.get_color())
+        tb = analysis.buckling_time(ts)
+        if tb is not None:
+            ax_e.plot([tb], [np.interp(tb, ts["t"], ts["E_b"])], "o", ms=4,
+                      color=line.get_color())
+    ax_e.set(xlabel=r"$t$ [$t_c$]", ylabel=r"$E_b$ [$\kappa_b$] (dots: $t_b$)")
+    ax_d.set(xlabel=r"$t$ [$t_c$]", ylabel=r"$\Delta t$ [$t_c$]")
+    ax_e.legend(fontsize=7)
+    fig.tight_layout()
+    figure.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(figure, dpi=150)
 
 
 def end_shapes(runs: list[Path], t_end: float, figure: Path) -> None:

@@ -154,6 +154,28 @@ def test_resume_with_a_shorter_step(tmp_path, reference):
     assert re.fullmatch(pattern, resumed["git"]), resumed["git"]
 
 
+def test_resume_with_a_longer_step_needs_its_dt_max(tmp_path, reference):
+    """A longer ``time.dt`` on a resume needs ``time.dt_max`` raised with it (the stored one is
+    the old step for fixed steps): refused with a clear error without it, taken with it."""
+    rows, whole = reference
+    import shutil
+
+    out = tmp_path / "double"
+    shutil.copytree(whole, out)
+    r = _cli("run", "--resume", str(out), "--set", "time.t_end=0.05", "--set", "time.dt=0.002",
+             "--no-progress")
+    assert r.returncode == 2 and "time.dt_max" in r.stderr
+    r = _cli("run", "--resume", str(out), "--set", "time.t_end=0.05", "--set", "time.dt=0.002",
+             "--set", "time.dt_max=0.002", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    longer = _rows(out / "timeseries.csv")
+    assert longer[-1]["t"] == pytest.approx(0.05)
+    new = [row["dt"] for row in longer[len(rows) - 1: -1]]  # the steps taken after the resume
+    # back to the nominal step at most x1.5 per step (the step limiter's rule), then at it
+    assert max(new) == pytest.approx(0.002) and sum(d == pytest.approx(0.002) for d in new) >= 3
+    _compare(rows, longer[: len(rows)], 0.0)
+
+
 def test_resume_switching_on_redistribution_keeps_one_consistent_series(tmp_path, reference):
     """A resume may switch on what only changes the future (redistribution, here): the series
     gains the new column, NaN on the rows before, and every row has every column."""

@@ -113,6 +113,14 @@ def test_stop_at_contact_ends_at_first_flag(tmp_path, contact_run):
     status = json.loads((out / "status.json").read_text())
     assert status["status"] == "finished" and status["stopped_at_contact"] is True
     assert status["t_end"] == pytest.approx(b[-1]["t"]) and b[-1]["t"] < 0.07
+    # a resume may lift the stop (it changes only the future): the run goes on from t_b and
+    # follows the uninterrupted contact run
+    r = _cli("run", "--resume", str(out), "--set", "time.stop_at_contact=false", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    c = _rows(out / "timeseries.csv")
+    assert [row["step"] for row in c] == [row["step"] for row in a]
+    assert max(abs(x["E_b"] / y["E_b"] - 1.0) for x, y in zip(a, c, strict=True)) < 1e-6
+    assert json.loads((out / "status.json").read_text())["stopped_at_contact"] is False
 
 
 def test_lagged_with_contact_stiffness_matches_direct(tmp_path, implicit_run):
