@@ -2,7 +2,7 @@
 
     ./mf python scripts/bench_adaptive.py ADAPTIVE_RUN REFERENCE_RUN [REFERENCE_RUN ...]
         [--json docs/benchmarks/bench_adaptive.json] [--label NAME] [--figure FILE.png]
-        [--converged [--within 0.02]] [--series FILE.png]
+        [--converged [--within 0.02]] [--series FILE.png] [--at T [T ...]]
 
 Each argument is a finished run folder (``./mf run collapse --out ...``). For every reference
 the table gives steps, solves and wall time to the common end time, t_b, t_s (membrane_fem.
@@ -11,7 +11,8 @@ series interpolated onto the reference's times), against the adaptive run. The n
 from the runs' own ``timeseries.csv`` and ``status.json``; the JSON entry ``--label`` is
 added to (or replaced in) the file, so several meshes share one table. ``--figure`` draws the
 frame nearest to the common end time of every run side by side (whole shape and cut half);
-``--series`` draws E_b(t) and dt(t) of every run, with t_b marked.
+``--series`` draws E_b(t) and dt(t) of every run, with t_b marked; ``--at`` adds each run's
+E_b at the given times (``E_b_at``; e.g. in the linear regime, after the noise's relaxation).
 
 ``--converged``: the references are fixed-step runs (``time.adaptive = false``), each with its
 own ``time.dt`` (read from its ``scene.toml``). t_b and E_b at the common end are extrapolated
@@ -40,7 +41,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from tf_mesh import richardson, two_mesh  # noqa: E402  (the same extrapolation as the meshes')
 
 
-def summary(folder: Path, t_end: float) -> dict:
+def summary(folder: Path, t_end: float, at: tuple[float, ...] = ()) -> dict:
     ts = analysis.read_timeseries(folder)
     status = json.loads((folder / "status.json").read_text())
     keep = ts["t"] <= t_end * (1 + 1e-9)
@@ -54,7 +55,9 @@ def summary(folder: Path, t_end: float) -> dict:
             "t_b": reg["t_b"], "t_s": reg["t_s_end"],
             "E_b_end": float(np.interp(t_end, ts["t"], ts["E_b"])),
             "dt_min": float(ts["dt"][keep].min()), "dt_max": float(ts["dt"][keep].max()),
-            "scheme": "extrapolated" if 'scheme = "extrapolated"' in scene else "euler"}
+            "scheme": "extrapolated" if 'scheme = "extrapolated"' in scene else "euler",
+            "E_b_at": {f"{t:g}": float(np.interp(t, ts["t"], ts["E_b"])) for t in at
+                       if t <= ts["t"][-1]}}
 
 
 def fixed_dt(folder: Path) -> float:
@@ -64,6 +67,10 @@ def fixed_dt(folder: Path) -> float:
     if time.get("tolerance", 0.0) or time.get("adaptive", True):
         raise SystemExit(f"{folder}: --converged needs fixed-step references "
                          "(time.adaptive = false, no time.tolerance)")
+    meta = folder / "meta.json"
+    resumes = json.loads(meta.read_text()).get("resumed", []) if meta.exists() else []
+    if any("time.dt=" in r.get("command", "") for r in resumes):
+        raise SystemExit(f"{folder}: its time.dt changed on a resume, so it has no one fixed step")
     return float(time["dt"])
 
 
@@ -127,6 +134,8 @@ def main() -> int:
     ap.add_argument("--label", default=None)
     ap.add_argument("--figure", type=Path, default=None)
     ap.add_argument("--series", type=Path, default=None, help="E_b(t) and dt(t) of every run")
+    ap.add_argument("--at", type=float, nargs="+", default=[], metavar="T",
+                    help="also record E_b of every run at these times")
     ap.add_argument("--converged", action="store_true",
                     help="extrapolate t_b and E_b(end) over the fixed-step references' dt")
     ap.add_argument("--within", type=float, default=0.02,
@@ -139,7 +148,7 @@ def main() -> int:
     for ref in args.references:
         ref_ts = analysis.read_timeseries(ref)
         t_end = min(float(ad_ts["t"][-1]), float(ref_ts["t"][-1]))
-        a, r = summary(args.adaptive, t_end), summary(ref, t_end)
+        a, r = summary(args.adaptive, t_end, tuple(args.at)), summary(ref, t_end, tuple(args.at))
         keep = ref_ts["t"] <= t_end
         eb = np.interp(ref_ts["t"][keep], ad_ts["t"], ad_ts["E_b"])
         rel = np.abs(eb / ref_ts["E_b"][keep] - 1.0)

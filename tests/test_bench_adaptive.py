@@ -51,3 +51,8 @@ def test_an_error_controlled_run_is_refused_as_a_fixed_reference(tmp_path):
         bench_adaptive.fixed_dt(tmp_path)
     (tmp_path / "scene.toml").write_text("[time]\ndt = 0.0006\nadaptive = false\n")
     assert bench_adaptive.fixed_dt(tmp_path) == 6e-4
+    # a run whose step changed on a resume (a schedule of two fixed steps) is not one fixed step
+    (tmp_path / "meta.json").write_text(
+        '{"resumed": [{"command": "membrane-fem run --resume x --set time.dt=6e-4"}]}')
+    with pytest.raises(SystemExit, match="changed on a resume"):
+        bench_adaptive.fixed_dt(tmp_path)
