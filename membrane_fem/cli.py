@@ -95,9 +95,8 @@ def main(argv: list[str] | None = None) -> int:
 #: nominal step under the move limit; the nominal step itself); nothing that alters its past.
 #: meta.json records each resume.
 RESUMABLE = ("time.t_end", "time.max_steps", "time.stop_at_neck", "time.stop_at_contact",
-             "time.tolerance",
-             "time.hold_contact", "time.stall_steps", "time.dt",
-             "time.dt_min", "time.dt_max",
+             "time.tolerance", "time.hold_contact", "time.stall_steps", "time.dt", "time.dt_min",
+             "time.dt_max",
              "mesh.remesh_quality", "mesh.remesh_edge", "mesh.redistribute",
              "mesh.redistribute_strength", "mesh.redistribute_energy")
 

@@ -41,12 +41,16 @@ sys.path.insert(0, str(Path(__file__).parent))
 from tf_mesh import richardson, two_mesh  # noqa: E402  (the same extrapolation as the meshes')
 
 
+def scene_time(folder: Path) -> dict:
+    """The ``[time]`` table of a run's stored ``scene.toml``."""
+    return tomllib.loads((folder / "scene.toml").read_text()).get("time", {})
+
+
 def summary(folder: Path, t_end: float, at: tuple[float, ...] = ()) -> dict:
     ts = analysis.read_timeseries(folder)
     status = json.loads((folder / "status.json").read_text())
     keep = ts["t"] <= t_end * (1 + 1e-9)
     reg = analysis.regimes({k: v[keep] for k, v in ts.items()})
-    scene = (folder / "scene.toml").read_text()
     return {"folder": str(folder), "status": status["status"], "t_last": float(ts["t"][-1]),
             "steps_to_t_end": int(np.count_nonzero(keep)) - 1,
             "steps_total": status.get("steps"), "solves_total": status.get("solves"),
@@ -55,15 +59,14 @@ def summary(folder: Path, t_end: float, at: tuple[float, ...] = ()) -> dict:
             "t_b": reg["t_b"], "t_s": reg["t_s_end"],
             "E_b_end": float(np.interp(t_end, ts["t"], ts["E_b"])),
             "dt_min": float(ts["dt"][keep].min()), "dt_max": float(ts["dt"][keep].max()),
-            "scheme": "extrapolated" if 'scheme = "extrapolated"' in scene else "euler",
+            "scheme": scene_time(folder).get("scheme", "euler"),
             "E_b_at": {f"{t:g}": float(np.interp(t, ts["t"], ts["E_b"])) for t in at
                        if t <= ts["t"][-1]}}
 
 
 def fixed_dt(folder: Path) -> float:
     """``time.dt`` of a fixed-step run (its ``scene.toml``); refuses an error-controlled one."""
-    scene = tomllib.loads((folder / "scene.toml").read_text())
-    time = scene.get("time", {})
+    time = scene_time(folder)
     if time.get("tolerance", 0.0) or time.get("adaptive", True):
         raise SystemExit(f"{folder}: --converged needs fixed-step references "
                          "(time.adaptive = false, no time.tolerance)")
