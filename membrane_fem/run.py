@@ -724,9 +724,10 @@ class Simulation:
                         dt = self.on_grid(dt * max(0.2, min(0.9, 0.9 * self.scene[
                             "time.tolerance"] / self.step_error)))
                         if dt < self.scene["time.dt_min"]:
+                            hint = "lower time.dt_min to follow it, or raise time.tolerance"
                             raise RunFailure(step, t, f"the error control needs dt = {dt:.3g} "
                                                       f"< time.dt_min = "
-                                                      f"{self.scene['time.dt_min']:.3g}")
+                                                      f"{self.scene['time.dt_min']:.3g}; {hint}")
                         continue
                     row["step_error"] = self.step_error
                 rows.append(row)

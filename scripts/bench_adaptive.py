@@ -2,7 +2,7 @@
 
     ./mf python scripts/bench_adaptive.py ADAPTIVE_RUN REFERENCE_RUN [REFERENCE_RUN ...]
         [--json docs/benchmarks/bench_adaptive.json] [--label NAME] [--figure FILE.png]
-        [--converged [--within 0.02]] [--series FILE.png] [--at T [T ...]]
+        [--converged [--within 0.02] | --over-tolerance] [--series FILE.png] [--at T [T ...]]
 
 Each argument is a finished run folder (``./mf run collapse --out ...``). For every reference
 the table gives steps, solves and wall time to the common end time, t_b, t_s (membrane_fem.
@@ -23,6 +23,10 @@ the error-controlled one included, gets its relative error against v*, and the f
 gives the longest fixed step within ``--within`` (default 2%) of v* for both quantities and
 its step count t_end / dt: the fixed step of equal accuracy that the step ratio is taken
 against. A quantity whose fixed-step values do not converge gets no v* (and says why).
+
+``--over-tolerance``: every run is error-controlled, each with its own ``time.tolerance``;
+t_b and E_b at the common end are extrapolated to eps -> 0 the same way (Richardson over the
+three smallest eps, or order 1 through two), JSON key ``LABEL_tolerance_limit``.
 """
 
 from __future__ import annotations
@@ -129,6 +133,33 @@ def equal_accuracy(adaptive: Path, refs: list[Path], t_end: float, within: float
     return out
 
 
+def tolerance_limit(runs: list[Path], t_end: float) -> dict:
+    """``--over-tolerance``: t_b and E_b(end) of error-controlled runs extrapolated to
+    eps -> 0 (``time.tolerance``; the estimate is O(dt), so the nominal order is 1), and every
+    run's relative error against that limit."""
+    eps = []
+    for r in runs:
+        tol = scene_time(r).get("tolerance", 0.0)
+        if not tol:
+            raise SystemExit(f"{r}: --over-tolerance needs error-controlled runs (time.tolerance)")
+        eps.append(float(tol))
+    if len(set(eps)) != len(eps):
+        raise SystemExit(f"--over-tolerance needs one run per tolerance, got {sorted(eps)}")
+    rows = sorted(((e, summary(r, t_end)) for e, r in zip(eps, runs, strict=True)),
+                  key=lambda x: -x[0])
+    out: dict = {"t_end": t_end, "tolerances": [e for e, _ in rows],
+                 "steps": [s["steps_to_t_end"] for _, s in rows],
+                 "folders": [s["folder"] for _, s in rows], "quantities": {}}
+    for key in ("t_b", "E_b_end"):
+        values = [s[key] for _, s in rows]
+        conv = converged(out["tolerances"], values, 1.0)
+        q: dict = {"values": values, **conv}
+        if "value" in conv:
+            q["rel_err"] = [v / conv["value"] - 1.0 for v in values]
+        out["quantities"][key] = q
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("adaptive", type=Path)
@@ -143,7 +174,11 @@ def main() -> int:
                     help="extrapolate t_b and E_b(end) over the fixed-step references' dt")
     ap.add_argument("--within", type=float, default=0.02,
                     help="relative accuracy of the fixed step of equal accuracy (--converged)")
+    ap.add_argument("--over-tolerance", action="store_true",
+                    help="all runs error-controlled: extrapolate t_b and E_b(end) to eps -> 0")
     args = ap.parse_args()
+    if args.converged and args.over_tolerance:
+        ap.error("--converged (fixed-step references) and --over-tolerance exclude each other")
     if not 0.0 < args.within < 1.0:
         ap.error(f"--within must be in (0, 1), got {args.within}")
     ad_ts = analysis.read_timeseries(args.adaptive)
@@ -191,6 +226,18 @@ def main() -> int:
                   f"{eq['fixed_steps_within']:.0f} steps to t = {t_end:.4g} against "
                   f"{eq['adaptive_steps']} error-controlled "
                   f"({eq['step_ratio_equal_accuracy']:.2f}x)")
+    if args.over_tolerance:
+        t_end = min(e["t_end"] for e in entries)
+        lim = tolerance_limit([args.adaptive, *args.references], t_end)
+        table[(args.label or args.adaptive.name) + "_tolerance_limit"] = lim
+        for key, q in lim["quantities"].items():
+            if "value" not in q:
+                print(f"{key}: no eps -> 0 value: {q['why']}")
+                continue
+            errs = ", ".join(f"{e:g} ({n} steps): {100 * r:+.2f}%" for e, n, r
+                             in zip(lim["tolerances"], lim["steps"], q["rel_err"], strict=True))
+            print(f"{key}: eps -> 0 {q['value']:.5g} (order {q['order']:.2f}, {q['from']}); "
+                  f"{errs}")
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(table, indent=2) + "\n")
     if args.figure:

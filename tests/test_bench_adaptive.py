@@ -56,3 +56,17 @@ def test_an_error_controlled_run_is_refused_as_a_fixed_reference(tmp_path):
         '{"resumed": [{"command": "membrane-fem run --resume x --set time.dt=6e-4"}]}')
     with pytest.raises(SystemExit, match="changed on a resume"):
         bench_adaptive.fixed_dt(tmp_path)
+
+
+def test_the_tolerance_limit_needs_one_error_controlled_run_per_tolerance(tmp_path):
+    runs = []
+    for name, time in (("a", "tolerance = 0.1"), ("b", "tolerance = 0.05"),
+                       ("c", "adaptive = false")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "scene.toml").write_text(f"[time]\ndt = 0.0012\n{time}\n")
+        runs.append(tmp_path / name)
+    with pytest.raises(SystemExit, match="error-controlled runs"):
+        bench_adaptive.tolerance_limit(runs, 0.1)
+    (tmp_path / "c" / "scene.toml").write_text("[time]\ndt = 0.0012\ntolerance = 0.1\n")
+    with pytest.raises(SystemExit, match="one run per tolerance"):
+        bench_adaptive.tolerance_limit(runs, 0.1)

@@ -159,3 +159,18 @@ def test_start_up_transient_below_dt_min_says_what_to_do(tmp_path):
     assert r.returncode == 0, r.stderr
     rows = _rows(ok / "timeseries.csv")
     assert min(row["dt"] for row in rows) < 0.003 and rows[-1]["t"] == pytest.approx(0.03)
+
+
+def test_error_control_below_dt_min_says_what_to_do(tmp_path):
+    """The error control's first step on the noise is rejected down to dt_min: the stop names
+    both remedies (the Gamma = 1 collapse on 3230 vertices at time.tolerance = 0.025 needs
+    dt = 6e-8 at the start, below the default time.dt / 1000)."""
+    out = tmp_path / "tight"
+    r = _cli("run", "collapse", "--out", str(out), "--set", "mesh.vertices=412",
+             "--set", "contact.cutoff=0", "--set", "time.scheme=extrapolated",
+             "--set", "time.tolerance=0.025", "--set", "time.dt_min=0.0011",
+             "--set", "time.t_end=0.0012", "--no-progress")
+    assert r.returncode == 3, r.stderr
+    status = json.loads((out / "status.json").read_text())
+    assert status["step"] == 0 and "error control" in status["cause"]
+    assert "lower time.dt_min" in status["cause"] and "raise time.tolerance" in status["cause"]
