@@ -98,6 +98,15 @@ def converged(dts: list[float], values: list[float | None], order: float) -> dic
     return {"why": "needs two or more fixed-step runs"}
 
 
+def against_limit(xs: list[float], values: list[float | None], order: float) -> dict:
+    """:func:`converged` over ``xs`` (steps or tolerances, decreasing), with every value's
+    relative error against the limit (``rel_err``) when there is one."""
+    conv = converged(xs, values, order)
+    if "value" in conv:
+        conv["rel_err"] = [v / conv["value"] - 1.0 for v in values]
+    return conv
+
+
 def longest_within(dts: list[float], values: list[float], conv: dict, within: float) -> float:
     """The fixed step at which c dt^p (fitted through the shortest step) is ``within`` of v*."""
     err = abs(values[-1] / conv["value"] - 1.0)
@@ -116,10 +125,11 @@ def equal_accuracy(adaptive: Path, refs: list[Path], t_end: float, within: float
     need = []
     for key in ("t_b", "E_b_end"):
         values = [s[key] for _, s in runs]
-        conv = converged(dts, values, order)
+        conv = against_limit(dts, values, order)
+        if "rel_err" in conv:
+            conv["fixed_rel_err"] = conv.pop("rel_err")
         q: dict = {"fixed": values, "adaptive": a[key], **conv}
         if "value" in conv:
-            q["fixed_rel_err"] = [v / conv["value"] - 1.0 for v in values]
             q["adaptive_rel_err"] = (None if a[key] is None else a[key] / conv["value"] - 1.0)
             q["dt_within"] = longest_within(dts, values, conv, within)
             need.append(q["dt_within"])
@@ -152,11 +162,7 @@ def tolerance_limit(runs: list[Path], t_end: float) -> dict:
                  "folders": [s["folder"] for _, s in rows], "quantities": {}}
     for key in ("t_b", "E_b_end"):
         values = [s[key] for _, s in rows]
-        conv = converged(out["tolerances"], values, 1.0)
-        q: dict = {"values": values, **conv}
-        if "value" in conv:
-            q["rel_err"] = [v / conv["value"] - 1.0 for v in values]
-        out["quantities"][key] = q
+        out["quantities"][key] = {"values": values, **against_limit(out["tolerances"], values, 1.0)}
     return out
 
 
@@ -206,8 +212,8 @@ def main() -> int:
               f"{100 * entry['E_b_max_rel_diff']:.2f}%")
     table = json.loads(args.json.read_text()) if args.json.exists() else {}
     table[args.label or args.adaptive.name] = entries
+    t_end = min(e["t_end"] for e in entries)  # common to every run
     if args.converged:
-        t_end = min(e["t_end"] for e in entries)
         eq = equal_accuracy(args.adaptive, args.references, t_end, args.within)
         table[(args.label or args.adaptive.name) + "_equal_accuracy"] = eq
         for key, q in eq["quantities"].items():
@@ -227,7 +233,6 @@ def main() -> int:
                   f"{eq['adaptive_steps']} error-controlled "
                   f"({eq['step_ratio_equal_accuracy']:.2f}x)")
     if args.over_tolerance:
-        t_end = min(e["t_end"] for e in entries)
         lim = tolerance_limit([args.adaptive, *args.references], t_end)
         table[(args.label or args.adaptive.name) + "_tolerance_limit"] = lim
         for key, q in lim["quantities"].items():
@@ -241,7 +246,6 @@ def main() -> int:
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(table, indent=2) + "\n")
     if args.figure:
-        t_end = min(e["t_end"] for e in entries)
         end_shapes([args.adaptive, *args.references], t_end, args.figure)
     if args.series:
         series([args.adaptive, *args.references], args.series)
