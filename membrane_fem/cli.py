@@ -26,10 +26,24 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--overwrite", action="store_true", help="replace a non-empty --out")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     sub.add_parser("scenes", help="list the shipped scenes")
+    plot = sub.add_parser("plot", help="draw a run folder's energies, powers, power-budget "
+                          "residual and dt to a PNG (no PETSc needed)")
+    plot.add_argument("folder", type=Path, metavar="RUN_DIR", help="run folder (timeseries.csv)")
+    plot.add_argument("--out", type=Path, metavar="PNG", help="figure (default RUN_DIR/plot.png)")
     args, petsc_args = parser.parse_known_args(argv)
-    # Anything else must be PETSc options: "-name [value]" pairs (e.g. -mf_stokes_ksp_view).
-    if petsc_args and not petsc_args[0].startswith("-"):
-        parser.error(f"unrecognised arguments: {' '.join(petsc_args)}")
+    bad = unknown_options(petsc_args, [a for p in (run, parser) for a in p._option_string_actions])
+    if bad:
+        parser.error(bad)
+
+    if args.command == "plot":  # reads CSV/TOML only: return before PETSc and MPI start
+        from membrane_fem.plot import PlotError, plot_run
+
+        try:
+            print(plot_run(args.folder, args.out))
+        except PlotError as e:
+            print(f"membrane-fem plot: error: {e}", file=sys.stderr)
+            return 2
+        return 0
 
     from membrane_fem import _backend
 
@@ -39,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     from membrane_fem import scene as sc
     from membrane_fem.checkpoint import CheckpointError
     from membrane_fem.log import get_logger
-    from membrane_fem.output import OutputError, prepare_folder
+    from membrane_fem.output import OutputError, check_folder, prepare_folder
     from membrane_fem.run import RunFailure, Simulation, run_scene
     from meshes.check import MeshError
 
@@ -52,15 +66,23 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         if args.resume is not None:
+            if args.out is not None and args.out.resolve() != args.resume.resolve():
+                raise OutputError(f"--resume continues the run in its own folder "
+                                  f"{args.resume}; drop --out {args.out} (to branch a run, "
+                                  "copy its folder first)")
             out = args.resume
-            scene, ck = _resume(args, comm)
+            resumed = _resume(args, comm)
+            if resumed is None:  # nothing to do: said so, nothing written
+                return 0
+            scene, ck = resumed
             sim = Simulation(scene, comm, resume=ck)
         else:
             if args.scene is None or args.out is None:
                 raise sc.SceneError("run needs SCENE and --out DIR (or --resume DIR)")
             scene = sc.load(args.scene, sc.parse_set(args.set))
-            out = prepare_folder(comm, args.out, args.overwrite)
-            sim = Simulation(scene, comm)
+            check_folder(comm, args.out, args.overwrite)  # before anything is built
+            sim = Simulation(scene, comm)  # the mesh (file) is checked here
+            out = prepare_folder(comm, args.out, args.overwrite)  # only now is anything deleted
     except (sc.SceneError, MeshError, OutputError, CheckpointError, ValueError) as e:
         log.error("error: %s", e)
         return 2
@@ -90,11 +112,51 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+#: PETSc options the command line passes on: the solvers' own prefixes, and PETSc's global
+#: diagnostics. Anything else is refused before the run (a misspelt flag is not a PETSc option).
+PETSC_PREFIXES = ("-mf_",)
+PETSC_GLOBAL = ("-log_view", "-log_view_memory", "-log_trace", "-options_left", "-info",
+                "-malloc_debug", "-malloc_dump", "-on_error_abort", "-help", "-memory_view",
+                "-options_view", "-check_pointer_intensity", "-fp_trap")
+
+
+def unknown_options(extra: list[str], known: list[str]) -> str | None:
+    """Why the arguments argparse did not take are not PETSc options (``None``: they are).
+
+    PETSc options are ``-name [value]`` with a single dash and a prefix of
+    :data:`PETSC_PREFIXES` (or one of :data:`PETSC_GLOBAL`); a value follows its option.
+    """
+    import difflib
+
+    for i, tok in enumerate(extra):
+        if tok.startswith("--"):
+            near = difflib.get_close_matches(tok.split("=")[0], known, n=1)
+            return (f"unknown option {tok}" + (f" (did you mean {near[0]}?)" if near else "")
+                    + "; PETSc options take one dash, e.g. -mf_stokes_ksp_view")
+        if tok.startswith("-") and not _is_number(tok):
+            if not (tok.startswith(PETSC_PREFIXES) or tok in PETSC_GLOBAL):
+                return (f"unknown option {tok}: PETSc options must start with "
+                        f"{' or '.join(PETSC_PREFIXES)} (the solvers' prefixes mf_stokes_, "
+                        f"mf_curvature_) or be one of {', '.join(PETSC_GLOBAL)}")
+        elif i == 0 or not extra[i - 1].startswith("-") or _is_number(extra[i - 1]):
+            return f"unrecognised argument {tok}"
+    return None
+
+
+def _is_number(tok: str) -> bool:
+    try:
+        float(tok)
+    except ValueError:
+        return False
+    return True
+
+
 #: Keys a resume may change: extending the run, how its mesh is kept and how its steps are
 #: chosen from now on (stops, remeshing, redistribution, the error control's tolerance; 0: the
 #: nominal step under the move limit; the nominal step itself); nothing that alters its past.
 #: meta.json records each resume.
-RESUMABLE = ("time.t_end", "time.max_steps", "time.stop_at_neck", "time.stop_at_contact",
+RESUMABLE = ("time.t_end", "time.max_steps", "time.dt_check", "time.stop_at_neck",
+             "time.stop_at_contact",
              "time.tolerance", "time.hold_contact", "time.stall_steps", "time.dt", "time.dt_min",
              "time.dt_max",
              "mesh.remesh_quality", "mesh.remesh_edge", "mesh.redistribute",
@@ -126,9 +188,34 @@ def _resume(args, comm):
                 f"scene {args.scene} does not match the run in {folder}: "
                 + ", ".join(f"{k} = {given[k]!r} (run: {scene[k]!r})" for k in differ))
     ck = checkpoint.read(folder, comm)
+    done = _nothing_to_do(folder, scene, ck)
+    if done:
+        from membrane_fem.log import get_logger
+
+        get_logger().info("nothing to do: %s; the folder is unchanged", done)
+        return None
     if overrides and comm.rank == 0:  # the run's settings from now on (meta.json: the history)
         stored_path.write_text(sc.dumps(scene))
     return scene, ck
+
+
+def _nothing_to_do(folder: Path, scene: dict, ck: dict) -> str | None:
+    """Why a resume of the run in ``folder`` would add nothing (``None``: it would)."""
+    import json
+
+    t, t_end = float(ck["t"]), float(scene["time.t_end"])
+    if t >= t_end - 1e-9 * float(scene["time.dt"]):
+        return (f"the run in {folder} has reached time.t_end = {t_end:g}; extend it with "
+                "--set time.t_end=...")
+    status_path = folder / "status.json"
+    status = json.loads(status_path.read_text()) if status_path.is_file() else {}
+    if status.get("status") == "finished":
+        for key, flag in (("time.stop_at_contact", "stopped_at_contact"),
+                          ("time.stop_at_neck", "stopped_at_neck")):
+            if status.get(flag) and scene[key] and status.get("steps") == int(ck["step"]):
+                return (f"the run in {folder} ended at {key} (t = {t:.6g}); resume with "
+                        f"--set {key}=false to go on")
+    return None
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,4 +1,4 @@
-"""Run output: folder policy, timeseries.csv, VTX shape series, scene.toml, meta.json, status.json.
+"""Run output: folder policy, timeseries.csv, frames.csv, scene.toml, meta.json, status.json.
 
 Only rank 0 writes the text files. ``status.json`` says ``running`` while a run is in progress and
 ``finished`` or ``failed`` (with the cause) at the end, so a partial folder is never mistaken for
@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import datetime
 import json
+import math
 import os
 import platform
 import shutil
@@ -25,25 +26,90 @@ class OutputError(RuntimeError):
     """The output folder cannot be used."""
 
 
+#: What a run and the package's commands on it (``plot``, scripts/fig_power.py,
+#: scripts/render.py) write into its folder: a folder holding only these (and ``scene.toml``
+#: with ``status.json``) is a run folder that ``overwrite`` may replace. Files of a user's own
+#: are never deleted.
+RUN_ENTRIES = ("scene.toml", "meta.json", "status.json", "timeseries.csv", "frames.csv",
+               "frames", "shapes", "shapes.pvd", "checkpoint.npz", "checkpoint.pre_remesh.npz",
+               "plot.png", "power_budget.png", "pictures")
+RUN_PATTERNS = ("*.tmp", "shapes*.bp", ".write_test")
+
+
+def is_run_folder(folder: Path) -> bool:
+    """True when ``folder`` holds a run of this package and nothing else."""
+    return (folder / "scene.toml").is_file() and (folder / "status.json").is_file() \
+        and not foreign_entries(folder)
+
+
+def foreign_entries(folder: Path) -> list[str]:
+    """Names in ``folder`` that a run does not write."""
+    return sorted(p.name for p in folder.iterdir()
+                  if p.name not in RUN_ENTRIES and not any(p.match(g) for g in RUN_PATTERNS))
+
+
+def _protected(out: Path) -> str | None:
+    """Why ``out`` may never be replaced: the working directory, a parent of it, home, root."""
+    target = out.resolve()
+    cwd = Path.cwd().resolve()
+    if target == cwd or target in cwd.parents:
+        return "it is the working directory or a parent of it"
+    if target == Path.home().resolve() or target in Path.home().resolve().parents:
+        return "it is the home folder or a parent of it"
+    return None
+
+
+def folder_refusal(out: str | Path, overwrite: bool) -> str | None:
+    """Why ``out`` cannot take a new run (``None``: it can). Changes nothing on disk.
+
+    A new or empty folder is always usable; a non-empty one only with ``overwrite`` and only if
+    it is a run folder of this package (:func:`is_run_folder`) that is not protected.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        return f"output path {out} exists and is not a folder"
+    if not out.is_dir() or not any(out.iterdir()):
+        return None
+    if not overwrite:
+        return (f"output folder {out} exists and is not empty; pass --overwrite to replace a "
+                "run folder, or choose a new folder")
+    why = _protected(out)
+    if why:
+        return f"--overwrite refuses {out}: {why}"
+    if not ((out / "scene.toml").is_file() and (out / "status.json").is_file()):
+        return (f"--overwrite refuses {out}: it is not a membrane-fem run folder (no scene.toml "
+                "and status.json); nothing was deleted")
+    foreign = foreign_entries(out)
+    if foreign:
+        return (f"--overwrite refuses {out}: it holds files a run does not write "
+                f"({', '.join(foreign[:5])}{', ...' if len(foreign) > 5 else ''}); nothing was "
+                "deleted")
+    return None
+
+
+def check_folder(comm: MPI.Comm, out: str | Path, overwrite: bool) -> None:
+    """Raise :class:`OutputError` if ``out`` cannot take a new run (nothing is changed)."""
+    err = folder_refusal(out, overwrite) if comm.rank == 0 else None
+    err = comm.bcast(err, root=0)
+    if err:
+        raise OutputError(err)
+
+
 def prepare_folder(comm: MPI.Comm, out: str | Path, overwrite: bool) -> Path:
-    """Create ``out`` (rank 0); refuse a non-empty folder unless ``overwrite``."""
+    """Create ``out`` (rank 0) for a new run; replace it only if it is a run folder and
+    ``overwrite`` (:func:`folder_refusal`). Call it after the scene has been validated."""
     out = Path(out)
     err = None
     if comm.rank == 0:
         try:
-            if out.exists() and not out.is_dir():
-                raise OutputError(f"output path {out} exists and is not a folder")
-            if out.is_dir() and any(out.iterdir()):
-                if not overwrite:
-                    raise OutputError(f"output folder {out} exists and is not empty; pass "
-                                      "--overwrite to replace it")
-                shutil.rmtree(out)
-            out.mkdir(parents=True, exist_ok=True)
-            probe = out / ".write_test"
-            probe.write_text("ok")
-            probe.unlink()
-        except OutputError as e:
-            err = str(e)
+            err = folder_refusal(out, overwrite)
+            if err is None:
+                if out.is_dir() and any(out.iterdir()):
+                    shutil.rmtree(out)
+                out.mkdir(parents=True, exist_ok=True)
+                probe = out / ".write_test"
+                probe.write_text("ok")
+                probe.unlink()
         except OSError as e:
             err = f"cannot write to output folder {out}: {e.strerror or e}"
     err = comm.bcast(err, root=0)
@@ -82,8 +148,24 @@ def git_hash() -> str:
     return "unknown"
 
 
+#: Time-series columns that count things: written as integers.
+INTEGER_COLUMNS = ("step", "contact_flagged")
+
+
+def _cell(column: str, value: float) -> str:
+    """One time-series value as text: integers for counts, the shortest exact float else."""
+    if column in INTEGER_COLUMNS and math.isfinite(value):
+        return str(int(value))
+    return repr(float(value))
+
+
 #: Columns of frames.csv.
 FRAME_COLUMNS = ["frame", "step", "t", "self_intersections", "shapes_file"]
+
+
+def shapes_file(frame: int) -> str:
+    """The shape file of frame ``frame``, relative to the run folder (membrane_fem.shapes_vtk)."""
+    return f"shapes/{frame:04d}.vtu"
 
 
 class RunOutput:
@@ -118,11 +200,11 @@ class RunOutput:
             self._write_json("meta.json", self.meta)
             self.status("running")
             self._csv = open(folder / "timeseries.csv", "w", newline="")
-            self._writer = csv.writer(self._csv)
+            self._writer = csv.writer(self._csv, lineterminator="\n")
             self._writer.writerow(columns)
             self._csv.flush()
             self._frames = open(folder / "frames.csv", "w", newline="")
-            self._frames_writer = csv.writer(self._frames)
+            self._frames_writer = csv.writer(self._frames, lineterminator="\n")
             self._frames_writer.writerow(FRAME_COLUMNS)
             self._frames.flush()
 
@@ -133,8 +215,7 @@ class RunOutput:
             return
         for name, keep in (("timeseries.csv", self.nrows), ("frames.csv", self.nframes)):
             path = self.folder / name
-            lines = path.read_text().splitlines(keepends=True)
-            lines = lines[: 1 + keep]
+            lines = [line + "\n" for line in path.read_text().splitlines()[: 1 + keep]]
             if name == "timeseries.csv":
                 lines = self._union_header(lines)
             path.write_text("".join(lines))
@@ -147,9 +228,9 @@ class RunOutput:
         self._write_json("meta.json", self.meta)
         self.status("running", resumed_at_step=int(resume["step"]))
         self._csv = open(self.folder / "timeseries.csv", "a", newline="")
-        self._writer = csv.writer(self._csv)
+        self._writer = csv.writer(self._csv, lineterminator="\n")
         self._frames = open(self.folder / "frames.csv", "a", newline="")
-        self._frames_writer = csv.writer(self._frames)
+        self._frames_writer = csv.writer(self._frames, lineterminator="\n")
 
     def _union_header(self, lines: list[str]) -> list[str]:
         """A resume that switches on a diagnostic (redistribution, the error control) writes
@@ -164,12 +245,11 @@ class RunOutput:
         return ([",".join(self.columns) + "\n"]
                 + [line.rstrip("\r\n") + pad + "\n" for line in lines[1:]])
 
-    def frame(self, step: int, t: float, intersections: int, segment: int = 0) -> None:
+    def frame(self, step: int, t: float, intersections: int) -> None:
         """One written shape frame: its index, step, time, intersection count, shapes file."""
         if self.comm.rank == 0:
-            name = "shapes.bp" if segment == 0 else f"shapes.r{segment}.bp"
             self._frames_writer.writerow([self.nframes, step, repr(float(t)), intersections,
-                                          name])
+                                          shapes_file(self.nframes)])
             self._frames.flush()
         self.nframes += 1
 
@@ -180,7 +260,7 @@ class RunOutput:
 
     def row(self, values: dict[str, float]) -> None:
         if self._writer is not None:
-            self._writer.writerow([repr(float(values.get(c, float("nan")))) for c in self.columns])
+            self._writer.writerow([_cell(c, values.get(c, float("nan"))) for c in self.columns])
             self._csv.flush()
         self.nrows += 1
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import collections
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -50,8 +51,9 @@ from membrane_fem.geometry import (
 )
 from membrane_fem.intersect import self_intersections
 from membrane_fem.log import get_logger
-from membrane_fem.output import RunOutput
+from membrane_fem.output import RunOutput, prepare_folder
 from membrane_fem.redistribute import TangentialRedistribution
+from membrane_fem.shapes_vtk import ShapeSeries
 from membrane_fem.solver import MembraneSolver, SolveError
 from meshes.check import MeshError
 
@@ -110,6 +112,8 @@ def build_mesh(comm: MPI.Comm, scene: dict[str, Any]):
     x = cells = None
     err = None
     order = scene["mesh.order"]
+    if not scene["mesh.file"] and scene["mesh.vertices"] >= LARGE_MESH:
+        announce_large_mesh(comm, scene["mesh.vertices"], scene["solver.lagged_lu"])
     if comm.rank == 0:
         try:
             if scene["mesh.file"]:
@@ -131,6 +135,38 @@ def build_mesh(comm: MPI.Comm, scene: dict[str, Any]):
     if err:
         raise MeshError(err)
     return distribute_mesh(comm, x, cells, order)
+
+
+#: Meshes from this many vertices on log their cost before meshing (gmsh takes minutes there).
+LARGE_MESH = 20_000
+#: The measured cost of one fresh-LU step on one rank at 50 000 vertices
+#: (docs/benchmarks/bench_scaling.json): seconds, peak GiB; time grows as n^1.44 (12 208 to
+#: 50 000 vertices, same file), memory is scaled as the LU fill of a surface mesh, n log n.
+STEP_COST_50K = (163.0, 15.7)
+
+
+def step_cost(vertices: int) -> tuple[float, float]:
+    """Estimated seconds and GiB (one rank, fresh LU) of one step on ``vertices`` vertices."""
+    r = vertices / 50_000
+    seconds = STEP_COST_50K[0] * r**1.44
+    gib = STEP_COST_50K[1] * r * math.log(vertices) / math.log(50_000)
+    return seconds, gib
+
+
+def announce_large_mesh(comm: MPI.Comm, vertices: int, lagged: bool) -> None:
+    """Log a large mesh's size and estimated cost per step, and warn if it may not fit."""
+    seconds, gib = step_cost(vertices)
+    log.info("meshing a sphere of %d vertices; estimated per step on one rank with a fresh "
+             "LU: %.0f s and %.1f GiB%s", vertices, seconds, gib,
+             " (solver.lagged_lu: the factorisation is reused, most steps cost a few solves)"
+             if lagged else "")
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    except (ValueError, OSError, AttributeError):
+        return
+    if gib > 0.8 * total:
+        log.warning("the estimated %.1f GiB per rank exceed 80%% of this machine's %.1f GiB: "
+                    "the factorisation may not fit in memory", gib, total)
 
 
 def distribute_mesh(comm: MPI.Comm, x: np.ndarray | None, cells: np.ndarray | None,
@@ -626,11 +662,12 @@ class Simulation:
                     float(ts["t"][hit[0]]) if len(hit) else None)
         self.necks, self.t_contact = self.comm.bcast(data, root=0)
 
-    def frame(self, writer: RunOutput | None, step: int, t: float, segment: int = 0):
+    def frame(self, writer: RunOutput | None, step: int, t: float):
         """Per-frame diagnostics: self-intersection count (frames.csv), surface snapshot (npz).
 
         ``frames/NNNN.npz`` holds the node coordinates ``x`` and P2 cells in input numbering
-        (partition-independent), for analysis scripts that do not read ADIOS2.
+        (partition-independent; the points and cells of ``shapes/NNNN.vtu``), for analysis
+        with numpy alone.
         """
         n = -1
         surface = None
@@ -662,12 +699,21 @@ class Simulation:
             for key, value in (("t", t), ("r_neck", r_neck), ("h", h)):
                 self.necks[key].append(value)
         if writer:
-            writer.frame(step, t, n, segment)
+            writer.frame(step, t, n)
         return surface  # (x, cells) on rank 0 if gathered, for the checkpoint
 
-    def run(self, out: Path | None = None, progress: bool = True) -> list[dict[str, float]]:
-        """Run the scene; write to ``out`` if given. Returns the time-series rows."""
+    def run(self, out: Path | None = None, progress: bool = True,
+            overwrite: bool = False) -> list[dict[str, float]]:
+        """Run the scene; write to ``out`` if given. Returns the time-series rows.
+
+        A new run needs ``out`` new or empty; ``overwrite`` replaces an earlier run folder
+        (never a folder with files of other origin, the working directory or home:
+        :func:`membrane_fem.output.prepare_folder`). A resumed simulation continues in its
+        own folder.
+        """
         ck = self.resume
+        if out is not None and ck is None:
+            out = prepare_folder(self.comm, out, overwrite)
         writer = RunOutput(self.comm, out, self.scene, self.columns, resume=ck) if out else None
         self.max_intersections, self._warned = 0, False
         step, t, dt = 0, 0.0, self.dt
@@ -681,14 +727,13 @@ class Simulation:
             # the time loop's wall time before this segment (remesh restarts and resumes add up;
             # a checkpoint from before session 18 has none)
             wall_before = float(ck["wall"]) if "wall" in ck else 0.0
-            segment = int(ck["segment"]) + 1
-            log.info("resuming at step %d, t = %.6g (shape segment %d)", step, t, segment)
+            segment = int(ck["segment"]) + 1  # the resumes so far (remesh restarts included)
+            log.info("resuming at step %d, t = %.6g (resume %d)", step, t, segment)
         if ck is not None and out is not None and self.scene["time.stop_at_neck"]:
             self._restore_necks(out, writer.nframes if writer else 0)
         shapes = None
-        if out is not None and self.scene["output.shapes"]:
-            name = "shapes.bp" if segment == 0 else f"shapes.r{segment}.bp"
-            shapes = ShapeWriter(self.solver, out / name)
+        if writer is not None and self.scene["output.shapes"]:
+            shapes = ShapeSeries(self.solver, folder=out, keep=writer.nframes)
         rows: list[dict[str, float]] = []
         bar = _progress(self.t_end, progress and self.comm.rank == 0)
         t_wall = time.perf_counter()
@@ -736,9 +781,9 @@ class Simulation:
                 frame_step = step % self.scene["output.every"] == 0 or final
                 surface = None
                 if shapes and frame_step and step != resumed_step:
-                    shapes.write(t)
+                    shapes.write(frame=writer.nframes, t=t)
                     last_frame = step
-                    surface = self.frame(writer, step, t, segment)
+                    surface = self.frame(writer, step, t)
                     # folding comes after the collapse: the stop waits for first contact
                     if (self.scene["time.stop_at_neck"] and not final
                             and (self.contact is None or self.t_contact is not None)):
@@ -808,14 +853,12 @@ class Simulation:
             bar.close()
             log.error("run stopped at %s; last good state t = %.6g written", e, t)
             if shapes and last_frame != step:
-                shapes.write(t)
-                self.frame(writer, step, t, segment)
+                shapes.write(frame=writer.nframes, t=t)
+                self.frame(writer, step, t)
             if writer:
                 writer.status("failed", step=e.step, t=e.t, cause=e.cause,
                               last_good_t=t, rows=writer.nrows)
                 writer.close()
-            if shapes:
-                shapes.close()
             raise
         except RemeshRequested as e:  # the checkpoint of this very step was just written
             bar.close()
@@ -824,8 +867,6 @@ class Simulation:
             if writer:
                 writer.status("remeshing", step=e.step, t=e.t, rows=writer.nrows)
                 writer.close()
-            if shapes:
-                shapes.close()
             raise
         except KeyboardInterrupt:  # SIGTERM/SIGINT via request_stop: a checkpoint of this
             bar.close()            # very step was just written (a bare Ctrl-C elsewhere: the
@@ -837,8 +878,6 @@ class Simulation:
                               checkpoint_t=last_checkpoint["t"] if last_checkpoint else None,
                               rows=writer.nrows)
                 writer.close()
-            if shapes:
-                shapes.close()
             raise
         bar.close()
         wall = wall_before + time.perf_counter() - t_wall
@@ -856,8 +895,6 @@ class Simulation:
                           timings=dict(self.solver.timings),
                           linear_solver=dict(self.solver.stats))
             writer.close()
-        if shapes:
-            shapes.close()
         log.info("finished %d steps to t = %.6g in %.1f s", step, t, wall)
         return rows
 
@@ -885,7 +922,7 @@ def run_scene(sim: Simulation, out: Path | None, progress: bool = True,
     a step-limiter stop for an element that would invert (the last checkpoint, at most
     ``output.every`` steps back) replaces the checkpoint by a remeshed one
     (:func:`membrane_fem.remesh.remesh_checkpoint`) and resumes from it: the time series goes on
-    in the same folder, each mesh writes its own shape segment. A mesh failure that comes back
+    in the same folder, and so does the shape series. A mesh failure that comes back
     before the next checkpoint after a remesh stops the run as before.
 
     Returns:
@@ -929,8 +966,6 @@ def run_scene(sim: Simulation, out: Path | None, progress: bool = True,
             sim = Simulation(sim.scene, comm, resume=checkpoint.read(out, comm))
         except MeshError as e:  # put the state before the remesh back: it is the last good one
             if comm.rank == 0:
-                import os
-
                 os.replace(out / "checkpoint.pre_remesh.npz", out / checkpoint.NAME)
             comm.barrier()
             raise RunFailure(at, float("nan"), f"the remeshed shape was refused ({e}); the "
@@ -976,31 +1011,6 @@ def contact_params(scene: dict[str, Any], edge: float) -> mcontact.ContactParams
         depth=depth,
         flag_pressure=mcontact.flat_sheet_pressure(xi, alpha_detect,
                                                    scene["contact.flag_distance"]))
-
-
-class ShapeWriter:
-    """VTX (ADIOS2 .bp) series of the moving shape with velocity, curvature and tension (P2)."""
-
-    def __init__(self, solver: MembraneSolver, path: Path) -> None:
-        from dolfinx.io import VTXMeshPolicy, VTXWriter
-
-        self.solver = solver
-        V = solver.V
-        S = fem.functionspace(solver.mesh, ("Lagrange", 2))
-        self.tension = fem.Function(S, name="tension")
-        self.curvature = fem.Function(V, name="curvature_vector")
-        self.velocity = solver.v
-        self.writer = VTXWriter(solver.mesh.comm, str(path),
-                                [self.velocity, self.curvature, self.tension],
-                                engine="BP4", mesh_policy=VTXMeshPolicy.update)
-
-    def write(self, t: float) -> None:
-        self.tension.interpolate(self.solver.lam)
-        self.curvature.interpolate(self.solver.kappa)
-        self.writer.write(t)
-
-    def close(self) -> None:
-        self.writer.close()
 
 
 class _progress:

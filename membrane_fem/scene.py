@@ -81,11 +81,16 @@ KEYS: dict[str, Key] = {
         doc="fraction of the total-area drift removed per step by a uniform div_G v source "
             "(0: the exact constraint div_G v = 0 only)"),
     "time.dt": Key(float, None, _finite_pos, "a finite number > 0",
-                   doc="time step; default 0.0012 / Gamma^2 (0.0012 when Gamma = 0)"),
+                   doc="time step; default 0.0012 / Gamma^2, the paper's (0.0012 when Gamma = 0; "
+                       "at most half the accuracy guard's step, which it is below Gamma = 0.25)"),
     "time.t_end": Key(float, REQUIRED, _finite_pos, "a finite number > 0"),
     "time.scheme": Key(str, "euler", choices=("euler", "extrapolated"),
                        doc="euler: linearly implicit Euler (first order); extrapolated: two half "
                            "steps and Richardson extrapolation (second order, 3 solves/step)"),
+    "time.dt_check": Key(bool, True,
+                         doc="refuse a fixed step (no time.tolerance) longer than "
+                             "DT_LIMIT / sigma_ref, sigma_ref the fastest linear rate "
+                             "(accuracy_step); false: run any step"),
     "time.max_steps": Key(int, 1_000_000, lambda n: n >= 1, ">= 1"),
     "time.adaptive": Key(bool, True, doc="shorten steps whose largest node displacement would "
                                          "exceed time.max_move (then grow back to time.dt)"),
@@ -119,7 +124,7 @@ KEYS: dict[str, Key] = {
                        doc="longest step; 0: time.dt, or 100 time.dt with time.tolerance"),
     "output.every": Key(int, 10, lambda n: n >= 1, "an integer >= 1",
                         doc="write a shape frame every N steps (timeseries: every step)"),
-    "output.shapes": Key(bool, True, doc="write the VTX shape series"),
+    "output.shapes": Key(bool, True, doc="write the shape series (shapes.pvd, shapes/*.vtu)"),
     "output.checkpoints": Key(bool, True, doc="write checkpoint.npz at every frame (for "
                                                 "--resume)"),
     "output.snapshots": Key(bool, True, doc="also write each frame as frames/NNNN.npz "
@@ -261,7 +266,8 @@ def resolve(scene: dict[str, Any]) -> dict[str, Any]:
     """Fill computed defaults and check cross-key rules."""
     g = scene["gamma"]
     if scene["time.dt"] is None:
-        scene["time.dt"] = 0.0012 / g**2 if g > 0 else 0.0012
+        # the paper's step, and at small Gamma at most half the accuracy guard's step
+        scene["time.dt"] = min(0.0012 / g**2, 0.5 * accuracy_step(g)) if g > 0 else 0.0012
     if scene["time.dt"] > scene["time.t_end"]:
         raise SceneError(f"time.dt = {scene['time.dt']} exceeds time.t_end = "
                          f"{scene['time.t_end']}")
@@ -273,6 +279,7 @@ def resolve(scene: dict[str, Any]) -> dict[str, Any]:
     if scene["time.dt_min"] > scene["time.dt"]:
         raise SceneError(f"time.dt_min = {scene['time.dt_min']} exceeds time.dt = "
                          f"{scene['time.dt']}")
+    _check_step(scene)
     if scene["time.tolerance"] and scene["time.scheme"] != "extrapolated":
         raise SceneError("time.tolerance needs time.scheme = \"extrapolated\" (its error "
                          "estimate is the difference of the Euler and two-half-step shapes)")
@@ -302,6 +309,48 @@ def resolve(scene: dict[str, Any]) -> dict[str, Any]:
             raise SceneError(f"contact.gap = {scene['contact.gap']} must be at most half of "
                              f"contact.cutoff = {scene['contact.cutoff']}")
     return scene
+
+
+#: The accuracy guard's bound on sigma_ref dt for a fixed step. The paper's step,
+#: 0.0012 / Gamma^2, is sigma_ref dt = 8 pi^2 0.0012 = 0.095; the Euler rate error is about
+#: sigma dt / 2 (docs/robustness.md, "Steps too long for the physics").
+DT_LIMIT = 0.2
+#: sigma_ref never falls below the l = 2 bending relaxation rate at Gamma = 0, |sigma_2| = 4.5.
+SIGMA_FLOOR = 4.5
+
+
+def reference_rate(gamma: float) -> tuple[float, int]:
+    """sigma_ref and its degree: the fastest linear rate max_l sigma_l(Gamma), l >= 2, of
+    sigma_l = l(l+1)/4 (8 pi Gamma - l(l+1)/2), at least :data:`SIGMA_FLOOR` (l = 2)."""
+    best, best_l = SIGMA_FLOOR, 2
+    for l in range(2, int(math.sqrt(8.0 * math.pi * gamma)) + 3):
+        x = l * (l + 1)
+        sigma = x / 4.0 * (8.0 * math.pi * gamma - x / 2.0)
+        if sigma > best:
+            best, best_l = sigma, l
+    return best, best_l
+
+
+def accuracy_step(gamma: float) -> float:
+    """The longest fixed step the accuracy guard accepts: DT_LIMIT / sigma_ref."""
+    return DT_LIMIT / reference_rate(gamma)[0]
+
+
+def _check_step(scene: dict[str, Any]) -> None:
+    """Refuse a fixed step too long to follow the scene's fastest linear mode."""
+    if scene["time.tolerance"] or not scene["time.dt_check"]:
+        return
+    sigma, l = reference_rate(scene["gamma"])
+    dt = scene["time.dt"]
+    if sigma * dt > DT_LIMIT:
+        paper = 0.0012 / scene["gamma"] ** 2 if scene["gamma"] > 0 else 0.0012
+        raise SceneError(
+            f"time.dt = {dt:g} is too long for Gamma = {scene['gamma']:g}: the fastest linear "
+            f"mode (l = {l}, rate {sigma:.4g} / t_c) needs sigma dt <= {DT_LIMIT:g}, i.e. "
+            f"time.dt <= {DT_LIMIT / sigma:.3g} (the paper's step is {paper:.3g}); a longer "
+            "fixed step damps or distorts it without any error. Lower time.dt, or let the "
+            "error control choose the steps (time.scheme = \"extrapolated\", "
+            "time.tolerance = 0.05), or set time.dt_check = false to run it anyway")
 
 
 def dumps(scene: dict[str, Any]) -> str:

@@ -1,14 +1,19 @@
-"""Run every bad input we know of through the CLI; write what it says to docs/robustness.md.
+"""Run every bad input we know of through the CLI; write what it says as a Markdown table.
 
 Each case is run for real (a subprocess of ``membrane-fem run``); the table records the exit code
 and the first error line. The cases are those of tests/test_cli.py (scene values, meshes, output
 folders) and tests/test_checkpoint.py (resumes), so the table and the tests cannot drift apart.
 
-Usage: ./mf python scripts/bad_inputs.py
+The table replaces the section between the bad-inputs markers of ``--doc`` (default
+results/robustness_bad_inputs.md, created with only that section if missing); the tracked
+table in docs/robustness.md is rewritten only with ``--doc docs/robustness.md``.
+
+Usage: ./mf python scripts/bad_inputs.py [--doc FILE.md]
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import subprocess
 import sys
@@ -20,7 +25,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from test_cli import BAD, TINY, _mesh_file  # noqa: E402
 
-DOC = ROOT / "docs" / "robustness.md"
+DOC = ROOT / "results" / "robustness_bad_inputs.md"  # default --doc
 BEGIN, END = "<!-- bad-inputs:begin -->", "<!-- bad-inputs:end -->"
 
 
@@ -50,6 +55,25 @@ def cases(tmp: Path):
     code, _ = cli("run", "growth", "--out", str(done), *TINY)
     assert code == 0
     yield "existing output folder (no --overwrite)", ("run", "relax", "--out", str(done), *TINY)
+    mine = tmp / "mydata"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep me")
+    yield "--overwrite of a folder that is not a run", ("run", "relax", "--out", str(mine),
+                                                        "--overwrite", *TINY)
+    yield "--overwrite of a run with an invalid new scene (the run is kept)", (
+        "run", "relax", "--out", str(done), "--overwrite", *TINY,
+        "--set", "mesh.file='nosuch.msh'")
+    yield "--overwrite of the working directory", ("run", "relax", "--out", ".", "--overwrite",
+                                                   *TINY)
+    yield "a fixed step too long for the physics (growth, dt = 0.1)", (
+        "run", "growth", "--out", str(tmp / "o"), "--set", "time.dt=0.1", "--no-progress")
+    yield "a misspelt flag", ("run", "relax", "--out", str(tmp / "o"), "--overwirte", *TINY)
+    yield "an option that is neither ours nor PETSc's", ("run", "relax", "--out", str(tmp / "o"),
+                                                         "-foo", *TINY)
+    yield "--resume with --out elsewhere", ("run", "--resume", str(done), "--out",
+                                            str(tmp / "o"), "--set", "time.t_end=0.006")
+    yield "--resume of a finished run (nothing to do; exit 0, nothing written)", (
+        "run", "--resume", str(done))
     yield "resume with a different scene", ("run", "relax", "--resume", str(done))
     yield "resume changing gamma", ("run", "--resume", str(done), "--set", "gamma=2")
     yield "resume of a folder that is not a run", ("run", "--resume", str(tmp))
@@ -70,11 +94,15 @@ def cases(tmp: Path):
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--doc", type=Path, default=DOC,
+                    help=f"Markdown file whose bad-inputs section is replaced (default {DOC})")
+    args = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        for what, args in cases(tmp):
-            code, msg = cli(*args)
+        for what, case in cases(tmp):
+            code, msg = cli(*case)
             msg = msg.replace(str(tmp), "…").replace("|", "\\|")
             rows.append(f"| {what} | {code} | {msg} |")
             print(rows[-1], flush=True)
@@ -84,11 +112,15 @@ def main() -> None:
 
                 shutil.rmtree(out)
     table = "\n".join(["| input | exit | what the program says |", "| --- | --- | --- |", *rows])
-    text = DOC.read_text() if DOC.exists() else f"# Robustness\n\n{BEGIN}\n{END}\n"
+    doc = args.doc
+    text = doc.read_text() if doc.exists() else f"# Robustness\n\n{BEGIN}\n{END}\n"
+    if BEGIN not in text:
+        text += f"\n{BEGIN}\n{END}\n"
     head, rest = text.split(BEGIN)
     _, tail = rest.split(END)
-    DOC.write_text(f"{head}{BEGIN}\n{table}\n{END}{tail}")
-    print(f"wrote {DOC}")
+    doc.parent.mkdir(parents=True, exist_ok=True)
+    doc.write_text(f"{head}{BEGIN}\n{table}\n{END}{tail}")
+    print(f"wrote {doc}")
 
 
 if __name__ == "__main__":

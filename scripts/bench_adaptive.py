@@ -1,7 +1,7 @@
 """Error-controlled steps against fixed steps on the collapse scene (issue: adaptive time steps).
 
     ./mf python scripts/bench_adaptive.py ADAPTIVE_RUN REFERENCE_RUN [REFERENCE_RUN ...]
-        [--json docs/benchmarks/bench_adaptive.json] [--label NAME] [--figure FILE.png]
+        [--json results/benchmarks/bench_adaptive.json] [--label NAME] [--figure FILE.png]
         [--converged [--within 0.02] | --over-tolerance] [--series FILE.png] [--at T [T ...]]
 
 Each argument is a finished run folder (``./mf run collapse --out ...``). For every reference
@@ -9,7 +9,9 @@ the table gives steps, solves and wall time to the common end time, t_b, t_s (me
 analysis), E_b at the end, and the largest relative E_b difference over the run (the adaptive
 series interpolated onto the reference's times), against the adaptive run. The numbers come
 from the runs' own ``timeseries.csv`` and ``status.json``; the JSON entry ``--label`` is
-added to (or replaced in) the file, so several meshes share one table. ``--figure`` draws the
+added to (or replaced in) the file, so several meshes share one table (default
+results/benchmarks/bench_adaptive.json; the tracked table is updated only with ``--json
+docs/benchmarks/bench_adaptive.json``). ``--figure`` draws the
 frame nearest to the common end time of every run side by side (whole shape and cut half);
 ``--series`` draws E_b(t) and dt(t) of every run, with t_b marked; ``--at`` adds each run's
 E_b at the given times (``E_b_at``; e.g. in the linear regime, after the noise's relaxation).
@@ -170,7 +172,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("adaptive", type=Path)
     ap.add_argument("references", type=Path, nargs="+")
-    ap.add_argument("--json", type=Path, default=Path("docs/benchmarks/bench_adaptive.json"))
+    ap.add_argument("--json", type=Path, default=Path("results/benchmarks/bench_adaptive.json"))
     ap.add_argument("--label", default=None)
     ap.add_argument("--figure", type=Path, default=None)
     ap.add_argument("--series", type=Path, default=None, help="E_b(t) and dt(t) of every run")

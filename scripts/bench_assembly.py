@@ -16,8 +16,9 @@ or its constants changed):
   path): wall time over factorisation plus Krylov time from status.json, the ratio that matters
   for the fastest configuration.
 
-Writes docs/benchmarks/bench_assembly.json. Usage:
-    ./mf python scripts/bench_assembly.py [--vertices 3230] [--repeat 3] [--steps 20]
+Writes results/benchmarks/bench_assembly.json (the tracked table: ``--json
+docs/benchmarks/bench_assembly.json``). Usage:
+    ./mf python scripts/bench_assembly.py [--vertices 3230] [--repeat 3] [--steps 20] [--json F]
 """
 
 from __future__ import annotations  # noqa: I001 (membrane_fem._backend first)
@@ -155,7 +156,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--steps", type=int, default=20, help="steps of the lagged-LU runs")
     ap.add_argument("--json", type=Path,
-                    default=ROOT / "docs" / "benchmarks" / "bench_assembly.json")
+                    default=ROOT / "results" / "benchmarks" / "bench_assembly.json")
     args = ap.parse_args()
     out: dict = {"vertices": args.vertices, "load_average_before": list(os.getloadavg())}
     for mode in ("petsc", "native"):
@@ -166,6 +167,7 @@ def main() -> None:
                               for mode in ("petsc", "native")}
     out["load_average_after"] = list(os.getloadavg())
     print(json.dumps(out, indent=1))
+    args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(out, indent=2) + "\n")
 
 

@@ -20,13 +20,15 @@ closure ~ dt^q and, for each tolerance, gives the fixed dt with the same closure
 dt takes to ``--t-end`` (and to ``--steps-to`` T: t/dt is exact for fixed steps, and a longer run's
 closure can only be larger, so this is a lower bound), and the ratio to the controller's steps.
 
-Runs go to ``--out``/tol_<eps> (a finished run is reused); the numbers to
-docs/benchmarks/bench_budget.json, the residual over time to docs/figures/budget_closure.png.
+Runs go to ``--out``/tol_<eps> (a finished run is reused); the numbers to ``--json`` (default
+results/benchmarks/bench_budget.json), the residual over time to ``--figure`` (default
+results/figures/budget_closure.png); the tracked files: ``--json docs/benchmarks/bench_budget.json
+--figure docs/figures/budget_closure.png``.
 
 Usage:
     ./mf python scripts/bench_budget.py [--tolerances 0.1,0.05,0.025] [--vertices 412]
         [--t-end 0.06] [--out results/budget_412i]
-        [--fixed-dts 3e-4,1.5e-4,7.5e-5,3.75e-5] [--steps-to T]
+        [--fixed-dts 3e-4,1.5e-4,7.5e-5,3.75e-5] [--steps-to T] [--json F] [--figure F.png]
 Needs one core for about 20 minutes (412 vertices), and as long again for the fixed steps.
 """
 
@@ -94,8 +96,10 @@ def main() -> int:
     ap.add_argument("--fit", type=int, default=3, help="fit over the finest N tolerances")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "budget_412i")
     ap.add_argument("--set", action="append", default=[], help="more scene keys for every run")
-    ap.add_argument("--json", type=Path, default=ROOT / "docs" / "benchmarks" / "bench_budget.json")
-    ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "budget_closure.png")
+    ap.add_argument("--json", type=Path,
+                    default=ROOT / "results" / "benchmarks" / "bench_budget.json")
+    ap.add_argument("--figure", type=Path,
+                    default=ROOT / "results" / "figures" / "budget_closure.png")
     ap.add_argument("--fixed-dts", default="", help="also fixed steps (comma list), no limiter")
     ap.add_argument("--steps-to", type=float, default=None,
                     help="also count the fixed steps to this time (default: --t-end)")

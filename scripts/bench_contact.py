@@ -1,4 +1,4 @@
-"""Contact cost against vertex count on near-contact shapes -> docs/benchmarks/bench_contact.json.
+"""Contact cost against vertex count on near-contact shapes -> JSON (``--json``).
 
 Shape: the unit sphere with its upper half folded into the lower one (two nested caps, the
 inner one a rest gap below the outer, meeting at the equator), so that most of the surface is in
@@ -8,6 +8,8 @@ parameters of a Gamma = 1 scene (gap 2h/2^depth, cutoff 2.25 gap, depth 1) and, 
 measured per-step solver time of docs/benchmarks/bench_core.json where it has that mesh.
 
 Usage: ./mf python scripts/bench_contact.py [--sizes 3230 6000 12208 25000 50000] [--repeat 3]
+        [--json results/benchmarks/bench_contact.json]
+(the tracked table: ``--json docs/benchmarks/bench_contact.json``)
 """
 
 from __future__ import annotations
@@ -26,7 +28,9 @@ from membrane_fem.geometry import create_surface_mesh, mean_edge_length
 from membrane_fem.run import contact_params
 from meshes.sphere import sphere_arrays
 
-OUT = Path(__file__).resolve().parents[1] / "docs" / "benchmarks" / "bench_contact.json"
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "results" / "benchmarks" / "bench_contact.json"  # default --json
+CORE = ROOT / "docs" / "benchmarks" / "bench_core.json"  # read: per-step solver times
 
 
 def folded_sphere(x: np.ndarray, gap: float) -> np.ndarray:
@@ -64,9 +68,10 @@ def main() -> None:
     ap.add_argument("--fixed-max", type=int, default=12208,
                     help="largest mesh for the fixed r_c = 0.15 R series")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", type=Path, default=OUT, help=f"output (default {OUT})")
     args = ap.parse_args()
     core = {}
-    core_path = OUT.parent / "bench_core.json"
+    core_path = CORE
     if core_path.exists():
         for row in json.loads(core_path.read_text()).get("step_split", []):
             core[row["vertices"]] = row["per_step_s"]
@@ -91,9 +96,9 @@ def main() -> None:
             out[f"{key}_exponent"] = float(np.polyfit(np.log(nv), np.log(t), 1)[0])
             out[f"{key}_exponent_nlogn"] = float(np.polyfit(np.log(nv), np.log(t / np.log(nv)),
                                                             1)[0] + 0.0)
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps(out, indent=2) + "\n")
-    print(f"wrote {OUT}")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(out, indent=2) + "\n")
+    print(f"wrote {args.json}")
 
 
 if __name__ == "__main__":

@@ -5,7 +5,8 @@
 2. Error against run time of the Gamma = 0, l = 2 decay rate (theory -4.5) across meshes, time
    steps and curvature degrees.
 
-Usage: ./mf python scripts/bench_core.py [--quick] [--out docs/benchmarks/bench_core.json]
+Usage: ./mf python scripts/bench_core.py [--quick] [--out results/benchmarks/bench_core.json]
+(the tracked table: ``--out docs/benchmarks/bench_core.json``)
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ def decay_case(vertices: int, dt: float, degree: int, nsteps: int = 30, skip: in
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="small meshes only")
-    ap.add_argument("--out", type=Path, default=Path("docs/benchmarks/bench_core.json"))
+    ap.add_argument("--out", type=Path, default=Path("results/benchmarks/bench_core.json"))
     ap.add_argument("--only", choices=("split", "decay"), default=None,
                     help="run one part and merge it into an existing --out")
     args = ap.parse_args()

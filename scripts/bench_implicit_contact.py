@@ -7,8 +7,9 @@ a chatter index (median |ln(v_max^{n+1} / v_max^n)| over the steps in contact: 0
 speed history, ~0.3-1 when the speed jumps from step to step), the median step in contact, the
 power-budget residual relative to D in contact, and E_b, E_c at the end.
 
-Writes docs/benchmarks/bench_implicit_contact.json.
-Usage: ./mf python scripts/bench_implicit_contact.py [--quick] [--case NAME]
+Writes ``--json`` (default results/benchmarks/bench_implicit_contact.json; the tracked table:
+``--json docs/benchmarks/bench_implicit_contact.json``), keeping the cases already in it.
+Usage: ./mf python scripts/bench_implicit_contact.py [--quick] [--case NAME] [--json FILE]
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "docs" / "benchmarks" / "bench_implicit_contact.json"
+OUT = ROOT / "results" / "benchmarks" / "bench_implicit_contact.json"  # default --json
 
 COLLAPSE = {"initial": {"kind": "noise", "amplitude": 1e-3, "seed": 1},
             "solver": {"lagged_lu": True}}
@@ -70,11 +71,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the 412-vertex case only")
     ap.add_argument("--case", choices=sorted(CASES), help="one case")
+    ap.add_argument("--json", type=Path, default=OUT,
+                    help=f"output, its other cases kept (default {OUT})")
     args = ap.parse_args()
     cases = QUICK if args.quick else CASES
     if args.case:
         cases = {args.case: CASES[args.case]}
-    results = json.loads(OUT.read_text()) if OUT.exists() and not args.quick else {}
+    results = json.loads(args.json.read_text()) if args.json.exists() and not args.quick else {}
     for name, raw in cases.items():
         exp, imp = run(raw, False), run(raw, True)
         results[name] = {"explicit": exp, "implicit": imp,
@@ -84,8 +87,8 @@ def main() -> None:
         print(name, json.dumps(results[name], indent=1), flush=True)
         if not args.quick:
             results["load_average_1_5_15min"] = list(os.getloadavg())
-            OUT.parent.mkdir(parents=True, exist_ok=True)
-            OUT.write_text(json.dumps(results, indent=2) + "\n")
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(results, indent=2) + "\n")
 
 
 if __name__ == "__main__":

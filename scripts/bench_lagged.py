@@ -7,7 +7,9 @@ per step, the linear-solver time per step (numeric factorisation + Krylov/triang
 factorisations, GMRES iterations, and the largest difference between the two time series
 (relative to each column's largest magnitude).
 
-Writes docs/benchmarks/bench_lagged.json. Usage: ./mf python scripts/bench_lagged.py [--quick]
+Writes ``--json`` (default results/benchmarks/bench_lagged.json; the tracked table: ``--json
+docs/benchmarks/bench_lagged.json``; nothing with --quick).
+Usage: ./mf python scripts/bench_lagged.py [--quick] [--json FILE]
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "docs" / "benchmarks" / "bench_lagged.json"
+OUT = ROOT / "results" / "benchmarks" / "bench_lagged.json"  # default --json
 
 CASES = {
     # linear regime: Gamma = 1, l = 4 mode growth (the geometry changes slowly)
@@ -68,6 +70,7 @@ def difference(a: list[dict], b: list[dict]) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="one 800-vertex case")
+    ap.add_argument("--json", type=Path, default=OUT, help=f"output (default {OUT})")
     args = ap.parse_args()
     results = {}
     for name, raw in (QUICK if args.quick else CASES).items():
@@ -81,11 +84,11 @@ def main() -> None:
                          "max_rel_difference": diff}
         print(name, json.dumps(results[name], indent=1), flush=True)
     if not args.quick:
-        OUT.parent.mkdir(parents=True, exist_ok=True)
+        args.json.parent.mkdir(parents=True, exist_ok=True)
         import os
 
         results["load_average_1_5_15min"] = list(os.getloadavg())  # other jobs on the machine
-        OUT.write_text(json.dumps(results, indent=2) + "\n")
+        args.json.write_text(json.dumps(results, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -26,7 +26,8 @@ P1 from the corner nodes of its P2 cells; without a frame, a sphere with an l = 
 of amplitude 0.2. Wall times: best of 3 of one energy + force evaluation (mesh and object
 construction not counted).
 
-Writes docs/benchmarks/bench_mem3dg.json.
+Writes ``--out`` (default results/benchmarks/bench_mem3dg.json, nothing with --quick unless
+given; the tracked table: ``--out docs/benchmarks/bench_mem3dg.json``).
 Usage: ./mf python scripts/bench_mem3dg.py [--quick] [--no-fem] [--frame NPZ] [--out JSON]
 """
 
@@ -50,7 +51,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "docs" / "benchmarks" / "bench_mem3dg.json"
+OUT = ROOT / "results" / "benchmarks" / "bench_mem3dg.json"  # default --out
 MESHES = [412, 800, 1600, 3230]
 # the buckled shape: a saved frame of the 800-vertex Gamma = 1 collapse at t = 0.2 (fixed
 # dt = 1.2e-3, docs/performance.md), then the newest frame of a local run

@@ -7,8 +7,9 @@ gives an Amdahl fraction f (T(P) = T(1) (f + (1 - f)/P)), from which T(P) for P 
 modelled (an optimistic bound: MUMPS factorisation scales worse than this at large P, and
 communication grows). Gmsh runs on rank 0 before the loop and is not timed.
 
-Writes docs/benchmarks/bench_scaling.json. Usage:
-    ./mf python scripts/bench_scaling.py [--meshes 12208,50000] [--steps 4]
+Writes ``--json`` (default results/benchmarks/bench_scaling.json, other meshes' entries kept;
+the tracked table: ``--json docs/benchmarks/bench_scaling.json``). Usage:
+    ./mf python scripts/bench_scaling.py [--meshes 12208,50000] [--steps 4] [--json FILE]
 Needs the machine to itself (one rank per core).
 """
 
@@ -25,7 +26,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "docs" / "benchmarks" / "bench_scaling.json"
+OUT = ROOT / "results" / "benchmarks" / "bench_scaling.json"  # default --json
 
 
 def one(vertices: int, ranks: int, steps: int, folder: Path) -> dict:
@@ -61,9 +62,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--meshes", default="12208,50000")
     ap.add_argument("--steps", type=int, default=4)
+    ap.add_argument("--json", type=Path, default=OUT,
+                    help=f"output, its other meshes kept (default {OUT})")
     args = ap.parse_args()
     # other meshes' entries of an earlier run are kept (a mesh measured again is replaced)
-    results = json.loads(OUT.read_text()) if OUT.exists() else {"meshes": {}}
+    results = json.loads(args.json.read_text()) if args.json.exists() else {"meshes": {}}
     results.update({"cores": os.cpu_count(), "load_average_before": list(os.getloadavg())})
     with tempfile.TemporaryDirectory() as tmp:
         for nv in (int(v) for v in args.meshes.split(",")):
@@ -79,7 +82,8 @@ def main() -> None:
                                      / b["wall_per_step_s"], "serial_fraction": f,
                                      "phases": phases, "model_wall_per_step_s": model}
             print(nv, json.dumps(results["meshes"][str(nv)], indent=1), flush=True)
-            OUT.write_text(json.dumps(results, indent=2) + "\n")
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(results, indent=2) + "\n")
 
 
 if __name__ == "__main__":

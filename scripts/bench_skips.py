@@ -8,7 +8,9 @@ reach) run with each optional piece switched on in turn, against the lean defaul
   and the JIT: building the solver with an empty form cache (a new job on a cluster) against a
   warm one. Reported: wall per step of the time loop and the set-up time.
 
-Writes docs/benchmarks/bench_skips.json. Usage: ./mf python scripts/bench_skips.py [--vertices N]
+Writes ``--json`` (default results/benchmarks/bench_skips.json; the tracked table: ``--json
+docs/benchmarks/bench_skips.json``).
+Usage: ./mf python scripts/bench_skips.py [--vertices N] [--json FILE]
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "docs" / "benchmarks" / "bench_skips.json"
+OUT = ROOT / "results" / "benchmarks" / "bench_skips.json"  # default --json
 
 CASES = {
     "lean": [],
@@ -55,6 +57,7 @@ def run(vertices: int, sets: list[str], folder: Path, env: dict) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vertices", type=int, default=3230)
+    ap.add_argument("--json", type=Path, default=OUT, help=f"output (default {OUT})")
     args = ap.parse_args()
     env = dict(os.environ, PYTHONWARNINGS="ignore")
     out = {"vertices": args.vertices, "load_average_start": list(os.getloadavg()), "cases": {}}
@@ -72,7 +75,8 @@ def main() -> None:
         for name, c in out["cases"].items() if name not in ("lean", "cold_jit_cache")}
     out["savings"]["warm_jit_cache_setup_s"] = (out["cases"]["cold_jit_cache"]["setup_and_exit_s"]
                                                - lean["setup_and_exit_s"])
-    OUT.write_text(json.dumps(out, indent=2) + "\n")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(out, indent=2) + "\n")
     print(json.dumps(out["savings"], indent=1))
 
 

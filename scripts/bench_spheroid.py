@@ -7,7 +7,9 @@ Meshes: the gmsh unit sphere scaled by (a, a, c) (P2 nodes stay on the spheroid)
 computing the energy on a given mesh (FEM: forms, assembly, the curvature mass solve; DDG:
 numpy), best of 3; mesh generation is not counted.
 
-Writes docs/benchmarks/bench_spheroid.json. Usage: ./mf python scripts/bench_spheroid.py [--quick]
+Writes ``--json`` (default results/benchmarks/bench_spheroid.json; the tracked table: ``--json
+docs/benchmarks/bench_spheroid.json``; nothing with --quick).
+Usage: ./mf python scripts/bench_spheroid.py [--quick] [--json FILE]
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 from scipy.integrate import quad
 
 ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "docs" / "benchmarks" / "bench_spheroid.json"
+OUT = ROOT / "results" / "benchmarks" / "bench_spheroid.json"  # default --json
 SHAPES = {"oblate": (1.0, 0.5), "prolate": (1.0, 2.0)}
 MESHES = [412, 800, 1600, 3230, 12208]
 
@@ -82,6 +84,7 @@ def mem3dg_energy(x, cells) -> tuple[float, float] | None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="412 and 800 vertices only")
+    ap.add_argument("--json", type=Path, default=OUT, help=f"output (default {OUT})")
     args = ap.parse_args()
     from meshes.sphere import sphere_arrays
 
@@ -109,7 +112,8 @@ def main() -> None:
                 print(json.dumps(r), flush=True)
             results["runs"] += rows
     if not args.quick:
-        OUT.write_text(json.dumps(results, indent=2) + "\n")
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(results, indent=2) + "\n")
 
 
 if __name__ == "__main__":

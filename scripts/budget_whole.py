@@ -17,8 +17,8 @@ the run's ``timeseries.csv``:
   trapezoidal mean over rows n and n + 1 of D + dE_b + dE_p - area_power plus
   (E_c^{n+1} - E_c^n) / dt_n; its maximum over max D and its median over the step's own D.
 
-Remeshes (the run's frames change shape file, ``shapes.r<k>.bp``, at a remesh or a resume) are
-listed with their times.
+Remeshes and resumes (``meta.json``'s ``remeshes`` and ``resumed`` records) are listed with their
+steps and times.
 
 ``--figure`` draws D and |residual| over time (top) and, per energy, the running change minus the
 running integral of its rate (bottom).
@@ -31,7 +31,6 @@ Usage:
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from pathlib import Path
 
@@ -78,19 +77,14 @@ def intervals(ts: dict[str, np.ndarray], edges: list[float]) -> list[dict[str, f
 
 
 def segments(folder: Path) -> list[dict[str, float | str]]:
-    """The first frame of each shape file after the first (a remesh or a resume)."""
-    path = folder / "frames.csv"
-    if not path.is_file():
-        return []
-    seen, out = set(), []
-    with path.open() as f:
-        for r in csv.DictReader(f):
-            name = r["shapes_file"]
-            if name not in seen:
-                seen.add(name)
-                if len(seen) > 1:
-                    out.append({"file": name, "step": int(r["step"]), "t": float(r["t"])})
-    return out
+    """The remeshes and resumes of a run (``meta.json``), by step: where the shape's mesh or
+    the run's process changed."""
+    path = folder / "meta.json"
+    meta = json.loads(path.read_text()) if path.is_file() else {}
+    out = [{"kind": kind, "step": int(r["step"]), "t": float(r["t"])}
+           for kind, key in (("remesh", "remeshes"), ("resume", "resumed"))
+           for r in meta.get(key, [])]
+    return sorted(out, key=lambda r: (r["step"], r["kind"]))
 
 
 def figure(ts: dict[str, np.ndarray], edges: list[float], path: Path, title: str) -> None:
@@ -163,7 +157,7 @@ def main() -> None:
               f"{100 * r['max_residual_ec_by_differences_over_run_max_D']:.2f}% of max D, "
               f"median {100 * r['median_residual_ec_by_differences_over_step_D']:.1f}% of D")
     for s in result["segments"]:
-        print(f"new shape file {s['file']} at step {s['step']} (t = {s['t']:.4g})")
+        print(f"{s['kind']} at step {s['step']} (t = {s['t']:.4g})")
     if args.figure:
         figure(ts, edges, args.figure, f"{args.run}: {result['steps']} steps to t = {t_last:.4g}")
     if args.json:

@@ -4,7 +4,8 @@ Reads the ``frames/NNNN.npz`` snapshots and ``frames.csv`` of two run folders an
 few common times, the intersection of the surface with one plane through the centroid that
 contains the collapse axis (the principal axis of least extent of the contact run's last drawn
 frame) as red curves;
-intersecting frames are marked. Writes a PNG (default docs/figures/contact_sections.png).
+intersecting frames are marked. Writes a PNG (default results/figures/contact_sections.png;
+the tracked figure: ``--out docs/figures/contact_sections.png``).
 
 Usage:
     ./mf python scripts/contact_sections.py RUN_WITHOUT RUN_WITH [--times 0.03 0.04 ...] [--out F]
@@ -69,7 +70,8 @@ def main() -> None:
     ap.add_argument("with_", type=Path, metavar="with", help="run folder with contact enabled")
     ap.add_argument("--times", type=float, nargs="+", default=None,
                     help="times to draw (default: four, from first contact to the end)")
-    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "contact_sections.png")
+    ap.add_argument("--out", type=Path,
+                    default=ROOT / "results" / "figures" / "contact_sections.png")
     args = ap.parse_args()
     import matplotlib
 

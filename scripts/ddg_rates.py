@@ -1,6 +1,7 @@
 """DDG Stokes baseline (membrane_fem/ddg.py): Gamma = 0 decay rates of l = 2 and l = 4 against the
 linear theory on the gmsh P1 spheres, the sphere bending-energy convergence and the explicit
-stability limit; writes docs/benchmarks/ddg_rates.json (tables in docs/ddg.md).
+stability limit; writes results/benchmarks/ddg_rates.json, or ``--out FILE`` (the tracked table,
+docs/benchmarks/ddg_rates.json, only when given: tables in docs/ddg.md).
 
     ./mf python scripts/ddg_rates.py            # ~6-9 min on one (shared) core
     ./mf python scripts/ddg_rates.py --quick    # 412 and 800 vertices only
@@ -108,7 +109,7 @@ def step_cost(n: int, nsteps: int = 4) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="412 and 800 vertices only")
-    ap.add_argument("--out", default=str(ROOT / "docs" / "benchmarks" / "ddg_rates.json"))
+    ap.add_argument("--out", default=str(ROOT / "results" / "benchmarks" / "ddg_rates.json"))
     args = ap.parse_args()
     t0 = time.perf_counter()
     result: dict = {"script": "scripts/ddg_rates.py", "quick": args.quick,

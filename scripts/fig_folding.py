@@ -13,7 +13,7 @@ the runs whose last frame is the paper's single-necked shape (``analysis.rim_loo
 
 Usage:
     ./mf python scripts/fig_folding.py RUN [RUN ...] \\
-        [--figure docs/figures/folding.png] [--json docs/benchmarks/folding.json] \\
+        [--figure results/figures/folding.png] [--json results/benchmarks/folding.json] \\
         [--neck-method surface|nodes] [--columns N] [--fit-range LO,HI]
 """
 
@@ -123,8 +123,8 @@ def summarise(folder: Path, method: str = "surface") -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", type=Path)
-    ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "folding.png")
-    ap.add_argument("--json", type=Path, default=ROOT / "docs" / "benchmarks" / "folding.json")
+    ap.add_argument("--figure", type=Path, default=ROOT / "results" / "figures" / "folding.png")
+    ap.add_argument("--json", type=Path, default=ROOT / "results" / "benchmarks" / "folding.json")
     ap.add_argument("--neck-method", choices=("surface", "nodes"), default="surface",
                     help="analysis.neck_radius's method (nodes: the detector of sessions 10-13)")
     ap.add_argument("--fit-range", action="append", default=[],

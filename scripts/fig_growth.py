@@ -10,7 +10,9 @@ about five e-foldings of the dominant mode):
                                                        # the time-error check (docs/analysis.md)
 
 Runs go to results/growth_<preset>/gamma_<G> (resumable, scripts/sweep.py); the figure to
-docs/figures/growth_rates_<preset>.png and the table to docs/benchmarks/growth_rates_<preset>.json:
+``--figure`` (default results/figures/growth_rates_<preset>.png) and the table to ``--json``
+(default results/benchmarks/growth_rates_<preset>.json; the tracked files need ``--figure
+docs/figures/growth_rates_<preset>.png --json docs/benchmarks/growth_rates_<preset>.json``):
 for every Gamma the simulated sigma_l (half the slope of log S_l over the automatic linear window)
 of each unstable l with its error against sigma_l = l(l+1)/4 (8 pi Gamma - l(l+1)/2), and the
 dominant mode. ``--collect`` skips the runs.
@@ -49,9 +51,16 @@ def main() -> int:
                     help="dt = this x the paper's 0.0012 / Gamma^2 (a time-error check; runs, "
                          "table and figure get a _dt<scale> suffix unless it is 1)")
     ap.add_argument("--collect", action="store_true", help="only collect existing runs")
+    ap.add_argument("--figure", type=Path, default=None,
+                    help="figure (default results/figures/growth_rates_<preset>[_dt<scale>].png)")
+    ap.add_argument("--json", type=Path, default=None,
+                    help="table (default "
+                         "results/benchmarks/growth_rates_<preset>[_dt<scale>].json)")
     args = ap.parse_args()
     p = PRESETS[args.preset]
     name = args.preset + ("" if args.dt_scale == 1.0 else f"_dt{args.dt_scale:g}")
+    figure = args.figure or ROOT / "results" / "figures" / f"growth_rates_{name}.png"
+    table = args.json or ROOT / "results" / "benchmarks" / f"growth_rates_{name}.json"
     out = ROOT / "results" / f"growth_{name}"
     sweep = [sys.executable, str(ROOT / "scripts" / "sweep.py")]
     if not args.collect:
@@ -65,7 +74,7 @@ def main() -> int:
             cmd += ["--set", s]
         if subprocess.run(cmd).returncode:
             print("some runs failed; collecting the others", file=sys.stderr)
-    table = ROOT / "docs" / "benchmarks" / f"growth_rates_{name}.json"
+    table.parent.mkdir(parents=True, exist_ok=True)
     subprocess.run([*sweep, "collect", str(out), "--json", str(table)], check=True,
                    stdout=subprocess.DEVNULL)
     data = json.loads(table.read_text())
@@ -107,7 +116,9 @@ def main() -> int:
     ax.set_ylabel(r"$\sigma_\ell\, t_c$")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(ROOT / "docs" / "figures" / f"growth_rates_{name}.png", dpi=130)
+    figure.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(figure, dpi=130)
+    print(f"wrote {figure} and {table}")
     return 0
 
 

@@ -12,13 +12,15 @@ t = 6e-4, i.e. ~900 steps for the run against the fixed-step run's 218 (docs/ana
     ./mf python scripts/fig_snapshots.py --preset full --collect   # only draw existing runs
 
 Runs go to results/snapshots_<preset>/gamma_<G> (scripts/sweep.py: resumable); the figure to
-docs/figures/snapshots_<preset>.png with, in each row, the frames nearest to the times
-``--times`` (fractions of the run's end time or of its t_b; whole shape and the cut half),
-and the numbers to docs/benchmarks/snapshots_<preset>.json: for each Gamma t_b, the end time,
-E_b at the end, and for the end frame and the frame at t_b / 2 the spectral character (the
-power fractions of l = 2..10, the dominant l and the participation number, from the
-least-squares spherical-harmonic fit of the nodes) and the axial symmetry (the spread of the
-two principal moments perpendicular to the symmetry axis).
+``--figure`` (default results/figures/snapshots_<preset>.png) with, in each row, the frames
+nearest to the times ``--times`` (fractions of the run's end time or of its t_b; whole shape
+and the cut half), and the numbers to ``--json`` (default
+results/benchmarks/snapshots_<preset>.json; the tracked files need ``--figure
+docs/figures/snapshots_<preset>.png --json docs/benchmarks/snapshots_<preset>.json``): for each
+Gamma t_b, the end time, E_b at the end, and for the end frame and the frame at t_b / 2 the
+spectral character (the power fractions of l = 2..10, the dominant l and the participation
+number, from the least-squares spherical-harmonic fit of the nodes) and the axial symmetry (the
+spread of the two principal moments perpendicular to the symmetry axis).
 """
 
 from __future__ import annotations
@@ -96,6 +98,10 @@ def main() -> int:
                          "contact with the suffix tb (0.5tb: half of t_b); sorted per row. "
                          f"Default per preset: {TIMES}")
     ap.add_argument("--collect", action="store_true")
+    ap.add_argument("--figure", type=Path, default=None,
+                    help="figure (default results/figures/snapshots_<preset>.png)")
+    ap.add_argument("--json", type=Path, default=None,
+                    help="numbers (default results/benchmarks/snapshots_<preset>.json)")
     args = ap.parse_args()
     p = PRESETS[args.preset]
     out = ROOT / "results" / f"snapshots_{args.preset}"
@@ -145,9 +151,11 @@ def main() -> int:
                       "end_shape": shape_character(frames[-1]["x"]),
                       "half_tb_shape": None if t_b is None else half_tb(frames, times, t_b)})
     fig.tight_layout()
-    figure = ROOT / "docs" / "figures" / f"snapshots_{args.preset}.png"
+    figure = args.figure or ROOT / "results" / "figures" / f"snapshots_{args.preset}.png"
+    figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(figure, dpi=150)
-    js = ROOT / "docs" / "benchmarks" / f"snapshots_{args.preset}.json"
+    js = args.json or ROOT / "results" / "benchmarks" / f"snapshots_{args.preset}.json"
+    js.parent.mkdir(parents=True, exist_ok=True)
     js.write_text(json.dumps(table, indent=2) + "\n")
     print(json.dumps(table, indent=1))
     return 0

@@ -18,7 +18,11 @@ mesh: sigma_max * [t_b(no noise) - t_b(A)] is how many e-foldings the imposed no
 mesh's own seed (``noise_lead_over_seed``).
 
 Usage:
-    ./mf python scripts/fig_tb.py [--sweeps ...] [--amplitudes 1e-3,1e-5,1e-7,1e-9]
+    ./mf python scripts/fig_tb.py [--sweeps ...] [--amplitudes 1e-3,1e-5,1e-7,1e-9] \\
+        [--figure results/figures/timescales_tb.png] \\
+        [--json results/benchmarks/timescales_tb_amplitude.json]
+(the tracked files: ``--figure docs/figures/timescales_tb.png --json
+docs/benchmarks/timescales_tb_amplitude.json``; the default ``--sweeps`` read docs/benchmarks)
 """
 
 from __future__ import annotations
@@ -47,8 +51,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sweeps", default=DEFAULT)
     ap.add_argument("--amplitudes", default="1e-3,1e-5,1e-7,1e-9")
-    ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "timescales_tb.png")
-    ap.add_argument("--json", type=Path, default=B / "timescales_tb_amplitude.json")
+    ap.add_argument("--figure", type=Path,
+                    default=ROOT / "results" / "figures" / "timescales_tb.png")
+    ap.add_argument("--json", type=Path,
+                    default=ROOT / "results" / "benchmarks" / "timescales_tb_amplitude.json")
     args = ap.parse_args()
     sweeps = [item.rsplit("=", 1) for item in args.sweeps.split(";")]
     tables = {label: json.loads(Path(f).read_text()) for label, f in sweeps}
@@ -141,6 +147,7 @@ def main() -> None:
     out = {"sweeps": dict(sweeps), "amplitudes": amps, "pairs": pairs,
            "prediction": prediction, "mesh_seed": seeds, "noise_lead_over_seed": lead,
            "fits": {label: table["fits"]["t_b"] for label, table in tables.items()}}
+    args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(out, indent=2) + "\n")
     print(json.dumps(out, indent=1))
     print(args.figure)

@@ -20,7 +20,10 @@ Usage:
     ./mf python scripts/fig_timescales.py \\
         [--tb docs/benchmarks/timescales_tb_3230_sphere.json] \\
         [--ts docs/benchmarks/timescales_ts_800.json] \\
-        [--tf docs/benchmarks/folding_800_gate.json] [--tf-mesh docs/benchmarks/tf_mesh.json]
+        [--tf docs/benchmarks/folding_800_gate.json] [--tf-mesh docs/benchmarks/tf_mesh.json] \\
+        [--figure results/figures/timescales.png] [--json results/benchmarks/timescales.json]
+(the inputs default to the tracked tables; the tracked outputs only with ``--figure
+docs/figures/timescales.png --json docs/benchmarks/timescales.json``)
 """
 
 from __future__ import annotations
@@ -42,8 +45,9 @@ def main() -> None:
     ap.add_argument("--ts", type=Path, default=B / "timescales_ts_800.json")
     ap.add_argument("--tf", type=Path, default=B / "folding_800_gate.json")
     ap.add_argument("--tf-mesh", type=Path, default=B / "tf_mesh.json")
-    ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "timescales.png")
-    ap.add_argument("--json", type=Path, default=B / "timescales.json")
+    ap.add_argument("--figure", type=Path, default=ROOT / "results" / "figures" / "timescales.png")
+    ap.add_argument("--json", type=Path,
+                    default=ROOT / "results" / "benchmarks" / "timescales.json")
     args = ap.parse_args()
     tb, ts = json.loads(args.tb.read_text()), json.loads(args.ts.read_text())
     summary = {"t_b": {"source": str(args.tb.relative_to(ROOT)) if args.tb.is_relative_to(ROOT)
@@ -114,6 +118,7 @@ def main() -> None:
             summary["folding_end_predicted"] = {
                 **series(sorted((c["runs"][0]["gamma"], c["at_mesh"]["t_f"]) for c in pred),
                          f"at {nv} vertices, order"), "vertices": nv}
+    args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=1))
 
@@ -164,6 +169,7 @@ def main() -> None:
     ax.set_ylabel(r"$t / t_c$")
     ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.tight_layout()
+    args.figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.figure, dpi=130)
 
 

@@ -3,7 +3,14 @@
 Gamma = 0 decay of single modes l = 2, 3, 4 on 412 and 800 vertices; Gamma = 1 growth of
 l = 3..6 at dt and dt/2 with the Richardson value; the fastest degree from noise at Gamma = 0.5.
 
-Usage: ./mf python scripts/linear_rates.py [--out docs/benchmarks/linear_rates.json]
+Usage: ./mf python scripts/linear_rates.py [--out results/benchmarks/linear_rates.json]
+(the tracked table: ``--out docs/benchmarks/linear_rates.json``)
+
+``--guard``: the measured rate of the l = 3 mode at Gamma = 0.5 against sigma dt for both
+schemes, and the ``growth`` scene at dt = 0.1 against dt = 0.001, behind the accuracy guard
+(docs/robustness.md, "Steps too long for the physics"):
+./mf python scripts/linear_rates.py --guard --out docs/benchmarks/dt_guard.json
+--doc docs/robustness.md
 """
 
 from __future__ import annotations
@@ -20,10 +27,10 @@ from membrane_fem.run import Simulation
 from membrane_fem.spectral import fit_rate, growth_rate_theory
 
 
-def mode_rate(l, gamma, dt, vertices, nsteps, skip, amplitude):
+def mode_rate(l, gamma, dt, vertices, nsteps, skip, amplitude, **time):
     s = sc.load({"gamma": gamma, "mesh": {"vertices": vertices},
                  "initial": {"kind": "mode", "l": l, "amplitude": amplitude},
-                 "time": {"dt": dt, "t_end": dt * nsteps}, "output": {"shapes": False}})
+                 "time": {"dt": dt, "t_end": dt * nsteps, **time}, "output": {"shapes": False}})
     rows = Simulation(s).run(None, progress=False)
     t = np.array([r["t"] for r in rows])[skip:]
     a = np.array([r["mode_amplitude"] for r in rows])[skip:]
@@ -31,10 +38,63 @@ def mode_rate(l, gamma, dt, vertices, nsteps, skip, amplitude):
     return fit_rate(t, a), res
 
 
+GUARD_BEGIN, GUARD_END = "<!-- dt-guard:begin -->", "<!-- dt-guard:end -->"
+
+
+def guard(out_path: Path, doc: Path | None) -> None:
+    """The rate error against sigma dt behind the accuracy guard, and the growth scene at a
+    step twenty times the guard's (JSON; with ``doc`` the table in that page)."""
+    gamma, l = 0.5, 3
+    th = float(growth_rate_theory(l, gamma))
+    rates = []
+    for x in (0.025, 0.05, 0.1, 0.2, 0.4, 1.0):
+        for scheme in ("euler", "extrapolated"):
+            n = max(2, round(2.0 / x))  # to t = 2 / sigma, the first quarter skipped
+            r, _ = mode_rate(l, gamma, x / th, 412, n, max(1, n // 4), 1e-4,
+                             dt_check=False, scheme=scheme)
+            rates.append({"sigma_dt": x, "scheme": scheme, "dt": x / th, "rate": r,
+                          "theory": th, "rel_error": r / th - 1})
+            print(rates[-1], flush=True)
+    growth = []
+    for dt in (0.001, 0.1):
+        s = sc.load("growth", {"time.dt": dt, "time.dt_check": False, "output.shapes": False})
+        rows = Simulation(s).run(None, progress=False)
+        growth.append({"dt": dt, "sigma_dt": dt * sc.reference_rate(0.5)[0], "t": rows[-1]["t"],
+                       "D": rows[-1]["D"], "E_b": rows[-1]["E_b"]})
+        print(growth[-1], flush=True)
+    out = {"mode": {"gamma": gamma, "l": l, "vertices": 412}, "rates": rates, "growth": growth,
+           "limit": sc.DT_LIMIT}
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path.write_text(json.dumps(out, indent=2) + "\n")
+    print(f"wrote {out_path}")
+    if doc is None:
+        return
+    by = {(r["sigma_dt"], r["scheme"]): r["rel_error"] for r in rates}
+    lines = ["| σ₃Δt | Δt | rate error, `euler` | rate error, `extrapolated` |",
+             "| --- | --- | --- | --- |"]
+    lines += [f"| {x:g} | {x / th:.4g} | {100 * by[(x, 'euler')]:+.1f}% | "
+              f"{100 * by[(x, 'extrapolated')]:+.2f}% |" for x in sorted({k[0] for k in by})]
+    lines += ["", "| `growth` to t = 0.25 | σ_ref·Δt | D at the end | E_b at the end |",
+              "| --- | --- | --- | --- |"]
+    lines += [f"| Δt = {g['dt']:g} | {g['sigma_dt']:.3g} | {g['D']:.4g} | {g['E_b']:.6g} |"
+              for g in growth]
+    text = doc.read_text()
+    head, rest = text.split(GUARD_BEGIN)
+    _, tail = rest.split(GUARD_END)
+    doc.write_text(f"{head}{GUARD_BEGIN}\n" + "\n".join(lines) + f"\n{GUARD_END}{tail}")
+    print(f"wrote {doc}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--out", type=Path, default=Path("docs/benchmarks/linear_rates.json"))
+    ap.add_argument("--out", type=Path, default=Path("results/benchmarks/linear_rates.json"))
+    ap.add_argument("--guard", action="store_true", help="the accuracy guard's measurements")
+    ap.add_argument("--doc", type=Path, default=None,
+                    help="with --guard: the page whose dt-guard table is rewritten")
     args = ap.parse_args()
+    if args.guard:
+        guard(args.out, args.doc)
+        return
     out = {"relaxation": [], "growth_gamma1": [], "noise_gamma05": {}}
     for l, dt in ((2, 1e-3), (3, 2.5e-4), (4, 1e-4)):
         th = float(growth_rate_theory(l, 0.0))

@@ -3,8 +3,9 @@
 Reads two run folders (timeseries.csv) of the same scene, one with ``mesh.redistribute = false``
 and one with ``true``, and writes
 
-* a figure: min element quality q(t) and E_b(t) of both (docs/figures/redistribution_quality.png
-  by default);
+* a figure: min element quality q(t) and E_b(t) of both (``--out``, default
+  results/figures/redistribution_quality.png; the tracked one needs ``--out
+  docs/figures/redistribution_quality.png``);
 * a JSON summary: min quality of each run, the largest relative E_b difference before first
   contact (the first step with a flagged contact face, or the whole common time window without
   contact), and where the Lagrangian run first falls below the threshold 0.3.
@@ -91,7 +92,7 @@ def main() -> None:
     ap.add_argument("lag", type=Path)
     ap.add_argument("ale", type=Path)
     ap.add_argument("--out", type=Path,
-                    default=ROOT / "docs" / "figures" / "redistribution_quality.png")
+                    default=ROOT / "results" / "figures" / "redistribution_quality.png")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--label", default="")
     args = ap.parse_args()

@@ -11,9 +11,12 @@ Outcome per run:
 * blew up: anything else (a crash, a non-finite row that was written, or a hang past
   ``--timeout`` seconds). The sweep's claim is that this column stays empty.
 
-Writes docs/benchmarks/stress.json and the table in docs/robustness.md.
+Writes ``--json`` (default results/benchmarks/stress.json) and the table into the stress section
+of ``--doc`` (default results/robustness_stress.md, created if missing); the tracked files only
+with ``--json docs/benchmarks/stress.json --doc docs/robustness.md``.
 
 Usage: ./mf python scripts/stress.py [--quick] [--steps 30] [--timeout 1800] [--merge]
+        [--json FILE] [--doc FILE.md]
 """
 
 from __future__ import annotations
@@ -31,8 +34,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "docs" / "benchmarks" / "stress.json"
-DOC = ROOT / "docs" / "robustness.md"
+OUT = ROOT / "results" / "benchmarks" / "stress.json"  # default --json
+DOC = ROOT / "results" / "robustness_stress.md"  # default --doc
 BEGIN, END = "<!-- stress:begin -->", "<!-- stress:end -->"
 
 
@@ -78,6 +81,7 @@ def run_case(c: dict, steps: int, timeout: float, tmp: Path) -> dict:
             "--set", f"time.adaptive={'true' if c['adaptive'] else 'false'}",
             "--set", f"mesh.redistribute={'true' if c['redistribute'] else 'false'}",
             "--set", "output.every=1000000", "--set", "analysis.intersections=false",
+            "--set", "time.dt_check=false",  # long steps on purpose: stability, not accuracy
             # a step budget: the limiter may take many short steps; past it the run stops
             # cleanly (max_steps) instead of running for hours on the finest mesh
             "--set", f"time.max_steps={(3 if c['vertices'] > 3230 else 10) * steps}"]
@@ -115,10 +119,10 @@ def run_case(c: dict, steps: int, timeout: float, tmp: Path) -> dict:
     return res
 
 
-def write(results: list[dict], steps: int) -> str:
-    """docs/benchmarks/stress.json and the table in docs/robustness.md; returns the summary."""
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps({"steps": steps, "runs": results}, indent=2) + "\n")
+def write(results: list[dict], steps: int, out: Path = OUT, doc: Path = DOC) -> str:
+    """The JSON ``out`` and the table in the stress section of ``doc``; returns the summary."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"steps": steps, "runs": results}, indent=2) + "\n")
     lines = ["| Γ | Δt / nominal | vertices | amplitude | limiter | redistribution | outcome | "
              "t reached | steps | min Δt | min quality | wall s | cause |",
              "| --- " * 13 + "|"]
@@ -134,12 +138,13 @@ def write(results: list[dict], steps: int) -> str:
     summary = (f"{len(results)} runs of {steps} nominal steps: {counts['finished']} "
                f"finished, {counts['stopped']} stopped cleanly, {counts['refused']} refused at "
                f"set-up, {counts['blew up']} blew up.")
-    text = DOC.read_text()
+    text = doc.read_text() if doc.exists() else "# Robustness\n"
     if BEGIN not in text:
         text += f"\n## Stability stress sweep\n\n{BEGIN}\n{END}\n"
     head, rest = text.split(BEGIN)
     _, tail = rest.split(END)
-    DOC.write_text(f"{head}{BEGIN}\n{summary}\n\n" + "\n".join(lines) + f"\n{END}{tail}")
+    doc.parent.mkdir(parents=True, exist_ok=True)
+    doc.write_text(f"{head}{BEGIN}\n{summary}\n\n" + "\n".join(lines) + f"\n{END}{tail}")
     return summary
 
 
@@ -152,12 +157,15 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=30, help="nominal steps per run")
     ap.add_argument("--timeout", type=float, default=1800.0)
     ap.add_argument("--merge", action="store_true",
-                    help="keep the runs already in docs/benchmarks/stress.json (same --steps) "
+                    help="keep the runs already in the --json file (same --steps) "
                          "and run only the missing cases")
+    ap.add_argument("--json", type=Path, default=OUT, help=f"runs (default {OUT})")
+    ap.add_argument("--doc", type=Path, default=DOC,
+                    help=f"Markdown file whose stress section is replaced (default {DOC})")
     args = ap.parse_args()
     results: list[dict] = []
-    if args.merge and OUT.exists():
-        old = json.loads(OUT.read_text())
+    if args.merge and args.json.exists():
+        old = json.loads(args.json.read_text())
         if old.get("steps") == args.steps:
             results = old["runs"]
     done = [{k: r.get(k, False) for k in _CASE_KEYS} for r in results]
@@ -168,8 +176,8 @@ def main() -> None:
             res = run_case(c, args.steps, args.timeout, Path(d))
             results.append(res)
             print(json.dumps(res), flush=True)
-            write(results, args.steps)  # after every run: an interrupted sweep loses nothing
-    print(write(results, args.steps))
+            write(results, args.steps, args.json, args.doc)  # an interruption loses nothing
+    print(write(results, args.steps, args.json, args.doc))
 
 
 if __name__ == "__main__":

@@ -28,7 +28,10 @@ of the order band gives the band of k).
 Usage (each RUN is CASE,VERTICES,JSON,FOLDER: a label, the mesh's vertex count, a fig_folding
 JSON and the run's folder as recorded in it):
     ./mf python scripts/tf_mesh.py RUN [RUN ...] [--radii 0.4,0.3,0.2,0.15] [--order LO,HI] \\
-        [--predict 3230] [--figure docs/figures/tf_mesh.png] [--json docs/benchmarks/tf_mesh.json]
+        [--predict 3230] [--figure results/figures/tf_mesh.png] \\
+        [--json results/benchmarks/tf_mesh.json]
+(the tracked files only with ``--figure docs/figures/tf_mesh.png --json
+docs/benchmarks/tf_mesh.json``)
 """
 
 from __future__ import annotations
@@ -194,8 +197,8 @@ def main() -> None:
     ap.add_argument("--predict", type=int, default=3230,
                     help="VERTICES: the mesh to predict each time on from its fitted t(h) "
                     "(default: 3230, the paper's mesh)")
-    ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "tf_mesh.png")
-    ap.add_argument("--json", type=Path, default=ROOT / "docs" / "benchmarks" / "tf_mesh.json")
+    ap.add_argument("--figure", type=Path, default=ROOT / "results" / "figures" / "tf_mesh.png")
+    ap.add_argument("--json", type=Path, default=ROOT / "results" / "benchmarks" / "tf_mesh.json")
     args = ap.parse_args()
     radii = [float(v) for v in args.radii.split(",")]
     if args.predict <= 0:

@@ -1,6 +1,8 @@
 """Work-precision: error against wall time for FEM and the DDG baseline, in one run.
 
-Panels (docs/figures/work_precision.png; numbers in docs/benchmarks/work_precision.json):
+Panels (``--figure``, default results/figures/work_precision.png; numbers in ``--json``, default
+results/benchmarks/work_precision.json; the tracked files need ``--figure
+docs/figures/work_precision.png --json docs/benchmarks/work_precision.json``):
   (i)  Gamma = 0 decay rates of l = 2 and l = 4 (theory -4.5, -50): FEM with curvature degree 1
        and 2 on 200, 412, 800, 1600 vertices in its fast configuration (the second-order
        extrapolated scheme with lagged LU, 10 steps of dt = 3e-3 for l = 2 and 3e-4 for l = 4,
@@ -12,14 +14,16 @@ Panels (docs/figures/work_precision.png; numbers in docs/benchmarks/work_precisi
   (iii) E_b of an oblate (1, 1, 0.5) and a prolate (1, 1, 2) spheroid against 1-D quadrature
        (scripts/bench_spheroid.py): FEM k = 1, 2, DDG and, if pymem3dg is installed, Mem3DG
        (its energy is the DDG baseline's to round-off: docs/ddg.md). ``--spheroid-only`` redoes
-       panel (iii) in one run and keeps (i) and (ii) from the existing JSON.
+       panel (iii) in one run and keeps (i) and (ii) from the ``--keep`` JSON.
 Wall times include mesh generation and set-up (what a user waits for one number).
 Ratios at each DDG l = 2 point: the DDG's wall time over that of the fastest FEM run with an
 error at most the DDG's ("pareto"), and over the FEM wall time interpolated (log-log) on its
 curve at the DDG's error where that lies within the curve's range.
 
 Usage: ./mf python scripts/work_precision.py [--quick] [--panels decay,growth,spheroid]
-(panels not run are kept from the existing JSON)
+        [--json FILE] [--figure FILE.png] [--keep FILE]
+(panels not run are kept from ``--keep``: default the ``--json`` file if it exists, else the
+tracked docs/benchmarks/work_precision.json, which is only read)
 """
 
 from __future__ import annotations
@@ -35,8 +39,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
-OUT_JSON = ROOT / "docs" / "benchmarks" / "work_precision.json"
-OUT_FIG = ROOT / "docs" / "figures" / "work_precision.png"
+OUT_JSON = ROOT / "results" / "benchmarks" / "work_precision.json"  # default --json
+OUT_FIG = ROOT / "results" / "figures" / "work_precision.png"  # default --figure
+TRACKED_JSON = ROOT / "docs" / "benchmarks" / "work_precision.json"  # read (--keep) only
 
 
 def fem_rate(l: int, gamma: float, vertices: int, dt: float, nsteps: int, skip: int,
@@ -97,14 +102,20 @@ def main() -> None:
                     help="panels to run (the others are kept from the existing JSON; "
                          "'none': only the ratios and the figure)")
     ap.add_argument("--spheroid-only", action="store_true", help="the same as --panels spheroid")
+    ap.add_argument("--json", type=Path, default=OUT_JSON, help=f"numbers (default {OUT_JSON})")
+    ap.add_argument("--figure", type=Path, default=OUT_FIG, help=f"figure (default {OUT_FIG})")
+    ap.add_argument("--keep", type=Path, default=None,
+                    help="JSON the panels not run are taken from (default: --json if it exists, "
+                         f"else {TRACKED_JSON})")
     args = ap.parse_args()
+    keep = args.keep or (args.json if args.json.exists() else TRACKED_JSON)
     panels = {"spheroid"} if args.spheroid_only else set(args.panels.split(",")) - {"none"}
     if not panels <= {"decay", "growth", "spheroid"}:
         ap.error(f"unknown panel in {args.panels!r}")
     meshes = [412, 800] if args.quick else [412, 800, 1600]
     out: dict = {"decay": [], "growth": [], "spheroid": []}
-    if OUT_JSON.exists():
-        old = json.loads(OUT_JSON.read_text())
+    if keep.exists():
+        old = json.loads(keep.read_text())
         for k in ("decay", "growth", "spheroid"):
             if k not in panels:
                 out[k] = old.get(k, [])
@@ -169,7 +180,8 @@ def main() -> None:
                                "speedup_pareto": None if best is None
                                else p["wall_s"] / best["wall_s"]})
     out["l2_ratios"] = ratios
-    OUT_JSON.write_text(json.dumps(out, indent=2) + "\n")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(out, indent=2) + "\n")
 
     import matplotlib
 
@@ -210,7 +222,8 @@ def main() -> None:
         ax.legend(fontsize=6)
     axes[0].set_ylabel("relative error")
     fig.tight_layout()
-    fig.savefig(OUT_FIG, dpi=130)
+    args.figure.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.figure, dpi=130)
     print(json.dumps(out["l2_ratios"], indent=1))
 
 

@@ -158,7 +158,7 @@ def test_neck_series_and_folding_time(tmp_path):
     necks = analysis.neck_series(tmp_path)
     assert np.allclose(necks["t"], [0.0, 0.1, 0.2, 0.3])
     (tmp_path / "frames.csv").write_text("frame,step,t,self_intersections,shapes_file\n"
-                                         + "".join(f"{k},{k},{0.1 * k},0,shapes.bp\n"
+                                         + "".join(f"{k},{k},{0.1 * k},0,shapes/{k:04d}.vtu\n"
                                                    for k in range(3)))
     assert np.allclose(analysis.neck_series(tmp_path)["t"], [0.0, 0.1, 0.2])  # listed only
     (tmp_path / "frames.csv").unlink()

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from test_cli import _cli, _rows
 from test_mpi import _mpiexec
+from test_shapes_vtk import assert_series
 
 ARGS = ["growth", "--set", "mesh.vertices=412", "--set", "time.dt=0.001",
         "--set", "time.t_end=0.04", "--set", "output.every=5", "--no-progress"]
@@ -69,7 +70,7 @@ def test_sigkill_then_resume_matches_uninterrupted(tmp_path, reference):
     frames = (out / "frames.csv").read_text().splitlines()[1:]
     steps = [int(line.split(",")[1]) for line in frames]
     assert steps == sorted(set(steps)) == list(range(0, 41, 5))  # no duplicate, none lost
-    assert (out / "shapes.r1.bp").is_dir() and (out / "shapes.bp").is_dir()
+    assert len(assert_series(out)) == len(frames)  # one shape series, nothing stale
 
 
 @pytest.mark.slow  # default run under 10 minutes; the SIGKILL resume test stays

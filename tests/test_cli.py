@@ -42,7 +42,11 @@ def test_run_writes_results(tmp_path):
                 "mode_amplitude"):
         assert col in rows[0]
     assert rows[-1]["mode_amplitude"] < rows[0]["mode_amplitude"]  # Gamma = 0 mode decays
-    assert (out / "shapes.bp").is_dir()
+    with open(out / "frames.csv") as f:
+        shapes = [r["shapes_file"] for r in csv.DictReader(f)]
+    assert shapes == ["shapes/0000.vtu", "shapes/0001.vtu"]  # steps 0 and 4
+    assert all((out / name).is_file() for name in shapes)
+    assert (out / "shapes.pvd").read_text().count("<DataSet ") == 2
     assert "gamma = 0.0" in (out / "scene.toml").read_text()
     from membrane_fem import scene as sc
 
@@ -139,7 +143,10 @@ def test_blow_up_stops_cleanly(tmp_path):
     assert "step" in r.stderr and status["cause"]
     rows = _rows(out / "timeseries.csv")
     assert len(rows) == status["rows"] and all(np.isfinite(v) for v in rows[-1].values())
-    assert (out / "shapes.bp").is_dir()
+    with open(out / "frames.csv") as f:
+        last = list(csv.DictReader(f))[-1]  # the last good state is the last frame
+    assert float(last["t"]) == status["last_good_t"] and (out / last["shapes_file"]).is_file()
+    assert last["shapes_file"] in (out / "shapes.pvd").read_text()
 
 
 def test_start_up_transient_below_dt_min_says_what_to_do(tmp_path):

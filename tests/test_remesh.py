@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from test_cli import _cli, _rows
 from test_mpi import _mpiexec
+from test_shapes_vtk import assert_series
 
 from membrane_fem.remesh import area_volume, inverted, remesh, remesh_checkpoint, split_p2
 from meshes.check import MeshError, check_closed_oriented
@@ -98,7 +99,7 @@ REMESH_RUN = ["run", "collapse", "--set", "mesh.vertices=200", "--set", "contact
 
 def test_run_remeshes_below_the_quality_threshold_and_goes_on(tmp_path):
     """The 200-vertex gmsh sphere (q = 0.56) is remeshed at step 0 and the run continues in the
-    same folder: one time series, a second shape segment, the quality restored."""
+    same folder: one time series and one shape series, the quality restored."""
     r = _cli(*REMESH_RUN, "--out", str(tmp_path / "a"))
     assert r.returncode == 0, r.stderr
     assert "remesh 1 at step 0" in r.stderr
@@ -109,7 +110,8 @@ def test_run_remeshes_below_the_quality_threshold_and_goes_on(tmp_path):
     assert max(abs(row["area_drift"]) for row in rows) < 2e-4
     meta = json.loads((tmp_path / "a" / "meta.json").read_text())
     assert len(meta["remeshes"]) == 1
-    assert (tmp_path / "a" / "shapes.r1.bp").exists()
+    grids = assert_series(tmp_path / "a")  # one shape series over both meshes
+    assert grids[0].n_points != grids[1].n_points  # frame 0 before the remesh, 1 after
     status = json.loads((tmp_path / "a" / "status.json").read_text())
     assert status["status"] == "finished"
     # the wall time carries over the remesh restart: the checkpoint the remesh started from holds
