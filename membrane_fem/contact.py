@@ -464,14 +464,16 @@ class TangentPointContact:
         d = pts.y[i] - pts.y[j]
         ww = self.params.xi * pts.w[i] * pts.w[j]
         # the two slots of each pair: K(d; nu_i) counted by i's owner, K(-d; nu_j) by j's
-        slots = [(pts.owned[i] * ww, d, pts.nu[i]), (pts.owned[j] * ww, -d, pts.nu[j])]
-        coef = [(c[:, None] * np.stack(_hessian_coefficients(dd, nu, alpha), axis=1), dd, nu)
-                for c, dd, nu in slots]
+        slots = [(pts.owned[i], d, pts.nu[i]), (pts.owned[j], -d, pts.nu[j])]
+        full = [ww[:, None] * np.stack(_hessian_coefficients(dd, nu, alpha), axis=1)
+                for _, dd, nu in slots]
         r = np.sqrt(np.einsum("ij,ij->i", d, d))
-        # a bound on the Frobenius norm of each slot's Hessian (|nu| = 1)
+        # a bound on the Frobenius norm of each slot's Hessian (|nu| = 1), of both slots
+        # whoever owns them, so that every rank keeps the same pairs as one rank would
         size = np.maximum(*[np.abs(cf) @ np.array([1.0, 0.0, 0.0, np.sqrt(3.0)])
                             + 2.0 * np.abs(cf[:, 1]) * r + np.abs(cf[:, 2]) * r * r
-                            for cf, _, _ in coef])
+                            for cf in full])
+        coef = [(own[:, None] * cf, dd, nu) for cf, (own, dd, nu) in zip(full, slots, strict=True)]
         top = self.comm.allreduce(float(size.max(initial=0.0)), op=MPI.MAX)
         keep = size > rel_cut * top
         if not top or not keep.any():
