@@ -40,7 +40,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from trajectories import make_pins as pins
 
 SERIAL_RTOL = 1e-12
