@@ -11,7 +11,8 @@ import sys
 from pathlib import Path
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
+    """The command line's parser and its ``run`` subparser."""
     parser = argparse.ArgumentParser(prog="membrane-fem", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a scene (a TOML file or a shipped scene name)")
@@ -30,6 +31,11 @@ def main(argv: list[str] | None = None) -> int:
                           "residual and dt to a PNG (no PETSc needed)")
     plot.add_argument("folder", type=Path, metavar="RUN_DIR", help="run folder (timeseries.csv)")
     plot.add_argument("--out", type=Path, metavar="PNG", help="figure (default RUN_DIR/plot.png)")
+    return parser, run
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser, run = _parser()
     args, petsc_args = parser.parse_known_args(argv)
     bad = unknown_options(petsc_args, [a for p in (run, parser) for a in p._option_string_actions])
     if bad:
@@ -52,9 +58,11 @@ def main(argv: list[str] | None = None) -> int:
 
     from membrane_fem import scene as sc
     from membrane_fem.checkpoint import CheckpointError
+    from membrane_fem.events import install_signal_handlers
     from membrane_fem.log import get_logger
     from membrane_fem.output import OutputError, check_folder, prepare_folder
-    from membrane_fem.run import RunFailure, Simulation, run_scene
+    from membrane_fem.resume import load_resume
+    from membrane_fem.simulation import RunFailure, Simulation
     from meshes.check import MeshError
 
     log = get_logger()
@@ -71,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
                                   f"{args.resume}; drop --out {args.out} (to branch a run, "
                                   "copy its folder first)")
             out = args.resume
-            resumed = _resume(args, comm)
+            resumed = load_resume(args.resume, sc.parse_set(args.set), args.scene, comm)
             if resumed is None:  # nothing to do: said so, nothing written
                 return 0
             scene, ck = resumed
@@ -89,27 +97,14 @@ def main(argv: list[str] | None = None) -> int:
     log.info("scene %s: Gamma = %g, %d vertices, dt = %g, %d steps, %d rank(s) -> %s",
              scene["name"], scene["gamma"], sim.mesh.topology.index_map(0).size_global,
              sim.dt, sim.nsteps, comm.size, out)
-    import signal
-
-    from membrane_fem.run import STOP_REQUESTED, request_stop
-
-    def _terminate(signum, frame):  # SIGTERM (a batch system's limit) or Ctrl-C: stop after
-        if STOP_REQUESTED["signal"] is not None:  # this step; a second signal stops at once
-            raise KeyboardInterrupt(f"signal {signum}")
-        request_stop(signum)
-
-    signal.signal(signal.SIGTERM, _terminate)
-    signal.signal(signal.SIGINT, _terminate)
+    install_signal_handlers()
     try:
-        run_scene(sim, out, progress=not args.no_progress)
+        sim.run(out, progress=not args.no_progress)
     except RunFailure:
-        return 3
-    except MeshError as e:  # a remesh that did not give a valid surface
-        log.error("run stopped: %s; the checkpoint is unchanged", e)
         return 3
     except KeyboardInterrupt:
         return 130
-    return 0
+    return 130 if sim.outcome.status == "interrupted" else 0
 
 
 #: PETSc options the command line passes on: the solvers' own prefixes, and PETSc's global
@@ -149,73 +144,6 @@ def _is_number(tok: str) -> bool:
     except ValueError:
         return False
     return True
-
-
-#: Keys a resume may change: extending the run, how its mesh is kept and how its steps are
-#: chosen from now on (stops, remeshing, redistribution, the error control's tolerance; 0: the
-#: nominal step under the move limit; the nominal step itself); nothing that alters its past.
-#: meta.json records each resume.
-RESUMABLE = ("time.t_end", "time.max_steps", "time.dt_check", "time.stop_at_neck",
-             "time.stop_at_contact",
-             "time.tolerance", "time.hold_contact", "time.stall_steps", "time.dt", "time.dt_min",
-             "time.dt_max",
-             "mesh.remesh_quality", "mesh.remesh_edge", "mesh.redistribute",
-             "mesh.redistribute_strength", "mesh.redistribute_energy")
-
-
-def _resume(args, comm):
-    """The stored scene (with allowed overrides) and the checkpoint of ``--resume DIR``."""
-    from membrane_fem import checkpoint
-    from membrane_fem import scene as sc
-
-    folder = args.resume
-    stored_path = folder / "scene.toml"
-    if not stored_path.is_file():
-        raise sc.SceneError(f"--resume {folder}: no scene.toml there (not a run folder)")
-    overrides = sc.parse_set(args.set)
-    bad = sorted(set(overrides) - set(RESUMABLE))
-    if bad:
-        raise sc.SceneError(f"--resume may only change {', '.join(RESUMABLE)}; got "
-                            f"{', '.join(bad)}")
-    scene = sc.load(stored_path, overrides)
-    if args.scene is not None:
-        given = sc.load(args.scene)
-        differ = [k for k, v in given.items()
-                  if k not in RESUMABLE and v != scene[k]
-                  and not (v in (0, 0.0) and sc.KEYS[k].default in (0, 0.0))]
-        if differ:
-            raise sc.SceneError(
-                f"scene {args.scene} does not match the run in {folder}: "
-                + ", ".join(f"{k} = {given[k]!r} (run: {scene[k]!r})" for k in differ))
-    ck = checkpoint.read(folder, comm)
-    done = _nothing_to_do(folder, scene, ck)
-    if done:
-        from membrane_fem.log import get_logger
-
-        get_logger().info("nothing to do: %s; the folder is unchanged", done)
-        return None
-    if overrides and comm.rank == 0:  # the run's settings from now on (meta.json: the history)
-        stored_path.write_text(sc.dumps(scene))
-    return scene, ck
-
-
-def _nothing_to_do(folder: Path, scene: dict, ck: dict) -> str | None:
-    """Why a resume of the run in ``folder`` would add nothing (``None``: it would)."""
-    import json
-
-    t, t_end = float(ck["t"]), float(scene["time.t_end"])
-    if t >= t_end - 1e-9 * float(scene["time.dt"]):
-        return (f"the run in {folder} has reached time.t_end = {t_end:g}; extend it with "
-                "--set time.t_end=...")
-    status_path = folder / "status.json"
-    status = json.loads(status_path.read_text()) if status_path.is_file() else {}
-    if status.get("status") == "finished":
-        for key, flag in (("time.stop_at_contact", "stopped_at_contact"),
-                          ("time.stop_at_neck", "stopped_at_neck")):
-            if status.get(flag) and scene[key] and status.get("steps") == int(ck["step"]):
-                return (f"the run in {folder} ended at {key} (t = {t:.6g}); resume with "
-                        f"--set {key}=false to go on")
-    return None
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -365,7 +365,7 @@ class TangentPointContact:
                 For consistency tests only.
             hold: The subdivision and pairs of an earlier evaluation (:meth:`held`), kept
                 instead of detected: the energy of the same discrete contact model, continuous
-                in the positions. The step's error estimate uses it (membrane_fem/run.py).
+                in the positions. The step's error estimate uses it (membrane_fem/simulation.py).
         """
         tick = time.perf_counter()
         p = self.params

@@ -18,6 +18,8 @@ import basix.ufl
 from dolfinx import fem
 from dolfinx import mesh as dmesh
 
+from membrane_fem.intersect import self_intersections
+
 
 def create_surface_mesh(comm: MPI.Comm, x: np.ndarray | None, cells: np.ndarray | None,
                         order: int) -> dmesh.Mesh:
@@ -148,15 +150,18 @@ def mean_edge_length(mesh: dmesh.Mesh) -> float:
     return total / max(count, 1)
 
 
-def equilateral_edge(mesh: dmesh.Mesh) -> float:
-    """:func:`membrane_fem.remesh.equilateral_edge` for the mesh's corner area and vertex
-    count."""
-    from membrane_fem.remesh import equilateral_edge as edge
+def equilateral_edge_length(area: float, nverts: int) -> float:
+    """Edge length h of an equilateral triangulation of a closed surface with this area and
+    vertex count: it has ~2N triangles of area sqrt(3) h^2 / 4 each."""
+    return float(np.sqrt(2.0 * area / (np.sqrt(3.0) * nverts)))
 
+
+def equilateral_edge(mesh: dmesh.Mesh) -> float:
+    """:func:`equilateral_edge_length` for the mesh's corner area and vertex count."""
     xc = cell_corners(mesh)
     area = 0.5 * np.linalg.norm(np.cross(xc[:, 1] - xc[:, 0], xc[:, 2] - xc[:, 0]), axis=1)
     total = mesh.comm.allreduce(float(area.sum()), op=MPI.SUM)
-    return edge(total, mesh.topology.index_map(0).size_global)
+    return equilateral_edge_length(total, mesh.topology.index_map(0).size_global)
 
 
 def gather_surface(mesh: dmesh.Mesh) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
@@ -183,3 +188,11 @@ def gather_surface(mesh: dmesh.Mesh) -> tuple[np.ndarray, np.ndarray] | tuple[No
     for _, _, cs, orig in parts:  # input cell order: the mesh rebuilds exactly as it was
         cells[orig] = cs
     return x, cells
+
+
+def count_self_intersections(mesh: dmesh.Mesh) -> int:
+    """Global number of intersecting flat sub-triangle pairs of the surface mesh
+    (:func:`membrane_fem.intersect.self_intersections` on the gathered surface)."""
+    x, cells = gather_surface(mesh)
+    n = len(self_intersections(x, cells)) if mesh.comm.rank == 0 else 0
+    return mesh.comm.bcast(n, root=0)

@@ -62,12 +62,3 @@ def self_intersections(x: np.ndarray, cells: np.ndarray, *, limit: int = 0) -> n
             if limit and len(hits) >= limit:
                 break
     return np.array(hits, dtype=np.int64).reshape(-1, 2)
-
-
-def count_self_intersections(mesh) -> int:
-    """Global number of intersecting flat sub-triangle pairs of a dolfinx surface mesh."""
-    from membrane_fem.geometry import gather_surface
-
-    x, cells = gather_surface(mesh)
-    n = len(self_intersections(x, cells)) if mesh.comm.rank == 0 else 0
-    return mesh.comm.bcast(n, root=0)

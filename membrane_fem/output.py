@@ -21,6 +21,8 @@ from typing import Any
 
 from mpi4py import MPI
 
+from membrane_fem.scene import dumps
+
 
 class OutputError(RuntimeError):
     """The output folder cannot be used."""
@@ -185,8 +187,6 @@ class RunOutput:
             self._reopen(scene, resume)
             return
         if comm.rank == 0:
-            from membrane_fem.scene import dumps
-
             (folder / "scene.toml").write_text(dumps(scene))
             self.meta = {
                 "scene": scene.get("name", "scene"),
@@ -227,6 +227,23 @@ class RunOutput:
             "time": datetime.datetime.now().isoformat(timespec="seconds")})
         self._write_json("meta.json", self.meta)
         self.status("running", resumed_at_step=int(resume["step"]))
+        self._csv = open(self.folder / "timeseries.csv", "a", newline="")
+        self._writer = csv.writer(self._csv, lineterminator="\n")
+        self._frames = open(self.folder / "frames.csv", "a", newline="")
+        self._frames_writer = csv.writer(self._frames, lineterminator="\n")
+
+    def truncate(self, rows: int, frames: int) -> None:
+        """Keep the first ``rows`` rows and ``frames`` frames (a run going back to its last
+        checkpoint) and go on appending after them."""
+        self.nrows, self.nframes = rows, frames
+        if self.comm.rank != 0:
+            return
+        self._csv.close()
+        self._frames.close()
+        for name, keep in (("timeseries.csv", rows), ("frames.csv", frames)):
+            path = self.folder / name
+            path.write_text("".join(line + "\n"
+                                    for line in path.read_text().splitlines()[: 1 + keep]))
         self._csv = open(self.folder / "timeseries.csv", "a", newline="")
         self._writer = csv.writer(self._csv, lineterminator="\n")
         self._frames = open(self.folder / "frames.csv", "a", newline="")

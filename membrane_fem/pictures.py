@@ -13,14 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
+from membrane_fem.analysis import frame_files as _frame_files
 from membrane_fem.intersect import flat_triangles
 
 
 def frame_files(run: str | Path) -> list[Path]:
     """The frame files of a run folder, in order (:func:`membrane_fem.analysis.frame_files`)."""
-    from membrane_fem.analysis import frame_files as listed
-
-    files = listed(run)
+    files = _frame_files(run)
     if not files:
         raise FileNotFoundError(f"{run}: no frames/NNNN.npz (run with output.snapshots = true)")
     return files

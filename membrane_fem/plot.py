@@ -151,28 +151,10 @@ def _limits(ax, ys: list[np.ndarray], sel: np.ndarray, *, margin: float = 0.08) 
     ax.set_ylim(lo - pad, hi + pad)
 
 
-def figure(ts: dict[str, np.ndarray], *, gamma: float | None = None,
-           title: str = "") -> tuple[Figure, list[str]]:
-    """The overview figure of a time series; returns (figure, the regime labels drawn)."""
-    from matplotlib.figure import Figure  # no pyplot: Agg canvas, no global state
-    from matplotlib.patches import Patch
-
-    t = ts["t"]
-    contact = has_contact(ts)
-    zero = np.zeros_like(t)
-    e_c = ts.get("E_c", zero)
-    de_c = ts.get("dE_c", zero)
-    area_power = ts.get("area_power")
-    spans = regime_spans(ts, gamma=gamma)
-    i0 = transient_end(ts, t_b=analysis.buckling_time(ts))
-    after = np.arange(len(t)) >= (i0 if i0 is not None else 0)
-
-    fig = Figure(figsize=(7.5, 12.5))
-    axes = fig.subplots(5, 1, sharex=True, height_ratios=[0.8, 1, 1, 1, 0.7])
-    ax_e, ax_d, ax_p, ax_r, ax_dt = axes
-
-    # (1) energies: E_b on its own axis, then the changes from t = 0 (E_p is defined up to a
-    # constant, -[p] V)
+def _energy_panels(ax_e, ax_d, ts: dict[str, np.ndarray], contact: bool) -> None:
+    """E_b on its own axis, then the changes from t = 0 (E_p is defined up to a constant,
+    -[p] V)."""
+    t, e_c = ts["t"], ts.get("E_c", np.zeros_like(ts["t"]))
     ax_e.plot(t, ts["E_b"], color="C0", lw=1.4)
     ax_e.set_ylabel(r"$E_b$ / $\kappa_b$")
     total = ts["E_b"] + ts["E_p"] + e_c
@@ -187,13 +169,16 @@ def figure(ts: dict[str, np.ndarray], *, gamma: float | None = None,
     ax_d.set_ylabel(r"$E - E(0)$ / $\kappa_b$")
     ax_d.legend(fontsize=7, loc="best", ncol=2)
 
-    # (2) powers, scaled to the rows after the initial transient (D ~ 1e5 at t = 0)
+
+def _power_panel(ax_p, ts: dict[str, np.ndarray], contact: bool, after: np.ndarray) -> None:
+    """The powers, scaled to the rows after the initial transient (D ~ 1e5 at t = 0)."""
+    t = ts["t"]
     powers = [("D", ts["D"], "C0"), (r"$-\dot E_b$", -ts["dE_b"], "C1"),
               (r"$-\dot E_p$", -ts["dE_p"], "C2")]
     if contact:
-        powers.append((r"$-\dot E_c$", -de_c, "C3"))
-    if area_power is not None:
-        powers.append(("area power", area_power, "C5"))
+        powers.append((r"$-\dot E_c$", -ts.get("dE_c", np.zeros_like(t)), "C3"))
+    if ts.get("area_power") is not None:
+        powers.append(("area power", ts["area_power"], "C5"))
     for label, y, colour in powers:
         ax_p.plot(t, y, color=colour, lw=1.1, label=label)
     ax_p.axhline(0.0, color="0.7", lw=0.5)
@@ -201,8 +186,10 @@ def figure(ts: dict[str, np.ndarray], *, gamma: float | None = None,
     ax_p.set_ylabel(r"power / ($\kappa_b / t_c$)")
     ax_p.legend(fontsize=7, loc="best", ncol=2)
 
-    # (3) the residual, with max D as a second scale
-    res = np.abs(ts["residual"])
+
+def _residual_panel(ax_r, ts: dict[str, np.ndarray], i0: int | None) -> None:
+    """|residual| on a log axis, with max D as a second scale."""
+    t, res = ts["t"], np.abs(ts["residual"])
     dmax = float(np.nanmax(np.abs(ts["D"])))
     ax_r.plot(t, _positive(res), color="C4", lw=1.1)
     ax_r.set_yscale("log")
@@ -216,7 +203,26 @@ def figure(ts: dict[str, np.ndarray], *, gamma: float | None = None,
             head += f"; after the initial transient (t >= {t[i0]:.3g}): {late:.3g}"
         ax_r.set_title(head, fontsize=9)
 
-    # (4) the step taken (row 0 has dt = 0)
+
+def figure(ts: dict[str, np.ndarray], *, gamma: float | None = None,
+           title: str = "") -> tuple[Figure, list[str]]:
+    """The overview figure of a time series; returns (figure, the regime labels drawn)."""
+    from matplotlib.figure import Figure  # no pyplot: Agg canvas, no global state
+    from matplotlib.patches import Patch
+
+    t = ts["t"]
+    contact = has_contact(ts)
+    spans = regime_spans(ts, gamma=gamma)
+    i0 = transient_end(ts, t_b=analysis.buckling_time(ts))
+    after = np.arange(len(t)) >= (i0 if i0 is not None else 0)
+
+    fig = Figure(figsize=(7.5, 12.5))
+    axes = fig.subplots(5, 1, sharex=True, height_ratios=[0.8, 1, 1, 1, 0.7])
+    ax_e, ax_d, ax_p, ax_r, ax_dt = axes
+    _energy_panels(ax_e, ax_d, ts, contact)
+    _power_panel(ax_p, ts, contact, after)
+    _residual_panel(ax_r, ts, i0)
+    # the step taken (row 0 has dt = 0)
     ax_dt.plot(t, _positive(ts["dt"]), color="C7", lw=1.1, marker=".", ms=2)
     ax_dt.set_yscale("log")
     ax_dt.set_ylabel(r"$\Delta t$ / $t_c$")

@@ -28,6 +28,7 @@ import dataclasses
 
 import numpy as np
 
+from membrane_fem.geometry import equilateral_edge_length
 from membrane_fem.intersect import self_intersections
 from meshes.check import MeshError, check_closed_oriented
 
@@ -55,12 +56,6 @@ class RemeshResult:
     volume_after: float
     intersections_before: int = 0  # self-intersecting flat sub-triangle pairs (a sheet through
     intersections_after: int = 0  # another where contact did not hold them apart)
-
-
-def equilateral_edge(area: float, nverts: int) -> float:
-    """Edge length h of an equilateral triangulation of a closed surface with this area and
-    vertex count: it has ~2N triangles of area sqrt(3) h^2 / 4 each."""
-    return float(np.sqrt(2.0 * area / (np.sqrt(3.0) * nverts)))
 
 
 def p2_basis(r: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -180,7 +175,7 @@ def remesh(x: np.ndarray, cells: np.ndarray, *, h: float | None = None,
     if cells.ndim != 2 or cells.shape[1] != 6:
         raise MeshError(f"remeshing needs a P2 mesh (m, 6) cells, got shape {cells.shape}")
     if h is None:
-        h = equilateral_edge(area_volume(x, cells)[0], len(np.unique(cells[:, :3])))
+        h = equilateral_edge_length(area_volume(x, cells)[0], len(np.unique(cells[:, :3])))
     if not (np.isfinite(h) and h > 0):
         raise MeshError(f"remesh target edge length must be positive, got {h!r}")
     best, error = None, None
@@ -250,53 +245,3 @@ def _remesh_once(x: np.ndarray, cells: np.ndarray, h: float, iterations: int) ->
         quality_before=float(_quality(xv, tris).min()),
         quality_after=float(_quality(v_new, f1).min()),
         area_before=area0, area_after=area1, volume_before=volume0, volume_after=volume1)
-
-
-def remesh_checkpoint(folder, comm, *, h: float | None = None,
-                      iterations: int = 10) -> RemeshResult:
-    """Replace ``folder/checkpoint.npz`` by the same state on a remeshed shape (rank 0 works).
-
-    The previous checkpoint is kept as ``checkpoint.pre_remesh.npz``, the checkpoint's
-    ``remeshes`` count goes up by one, and ``meta.json`` gets a ``remeshes`` record (step, t,
-    vertices, quality, area and volume before and after). Every rank returns the result, with the
-    arrays on rank 0 only.
-
-    Raises:
-        MeshError: If the remeshed surface is not closed and outward oriented (nothing is
-            replaced then).
-    """
-    import json
-    import os
-    import shutil
-    from pathlib import Path
-
-    from membrane_fem.checkpoint import NAME, save
-
-    folder = Path(folder)
-    result, err = None, None
-    if comm.rank == 0:
-        try:
-            with np.load(folder / NAME) as z:
-                data = {k: z[k] for k in z.files}
-            result = remesh(data["x"], data["cells"], h=h, iterations=iterations)
-            shutil.copyfile(folder / NAME, folder / "checkpoint.pre_remesh.npz")
-            data["x"], data["cells"] = result.x, result.cells
-            data["remeshes"] = np.asarray(int(data.get("remeshes", 0)) + 1)
-            save(folder, data)
-            meta_path = folder / "meta.json"
-            meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
-            record = {k: v for k, v in dataclasses.asdict(result).items()
-                      if k not in ("x", "cells")}
-            record.update(step=int(data["step"]), t=float(data["t"]))
-            meta.setdefault("remeshes", []).append(record)
-            tmp = folder / "meta.json.tmp"
-            tmp.write_text(json.dumps(meta, indent=2) + "\n")
-            os.replace(tmp, meta_path)
-        except MeshError as e:
-            err = str(e)
-    err = comm.bcast(err, root=0)
-    if err:
-        raise MeshError(f"remeshing failed: {err}")
-    summary = comm.bcast(None if result is None else dataclasses.replace(
-        result, x=np.empty((0, 3)), cells=np.empty((0, 6), dtype=np.int64)), root=0)
-    return result if comm.rank == 0 else summary

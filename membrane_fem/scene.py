@@ -60,19 +60,29 @@ KEYS: dict[str, Key] = {
                                         "D dt; 0: every pass is kept"),
     "mesh.remesh_quality": Key(float, 0.0, lambda q: math.isfinite(q) and 0.0 <= q <= 0.6,
                                "a number in [0, 0.6]",
-                               doc="remesh the shape (new connectivity, membrane_fem/remesh.py) "
-                                   "when the min triangle quality falls below this; 0: never "
-                                   "(needs an output folder with checkpoints)"),
+                               doc="remesh the shape (new connectivity, membrane_fem/remesh.py; "
+                                   "in memory, with or without an output folder) when the min "
+                                   "triangle quality falls below this, and after a step-limiter "
+                                   "stop for an element that would invert; 0: never"),
     "mesh.remesh_edge": Key(float, 0.0, lambda h: math.isfinite(h) and h >= 0.0, ">= 0",
                             doc="target edge length of a remesh; 0: the equilateral edge of "
-                                "the current area and vertex count"),
-    "initial.kind": Key(str, "sphere", choices=("sphere", "mode", "noise")),
-    "initial.l": Key(int, 2, lambda n: 0 <= n <= 200, "an integer in [0, 200]"),
-    "initial.m": Key(int, 0),
+                                "the area and vertex count of the first mesh"),
+    "initial.kind": Key(str, "sphere", choices=("sphere", "mode", "noise"),
+                        doc="initial shape: the meshed sphere; radius 1 + amplitude Y_lm "
+                            "(initial.l, initial.m); or seeded white noise in every Y_lm, "
+                            "2 <= l <= initial.lmax"),
+    "initial.l": Key(int, 2, lambda n: 0 <= n <= 200, "an integer in [0, 200]",
+                     doc="degree l of the initial mode (initial.kind = mode)"),
+    "initial.m": Key(int, 0, doc="order m of the initial mode (real orthonormal Y_lm; "
+                                 "|m| <= initial.l)"),
     "initial.amplitude": Key(float, 0.01, lambda a: math.isfinite(a) and abs(a) < 0.5,
-                             "finite with |amplitude| < 0.5"),
-    "initial.seed": Key(int, 0),
-    "initial.lmax": Key(int, 0, lambda n: n >= 0, ">= 0 (0: the mesh's resolution)"),
+                             "finite with |amplitude| < 0.5",
+                             doc="coefficient of the mode, or the standard deviation of each "
+                                 "noise coefficient (units R)"),
+    "initial.seed": Key(int, 0, doc="seed of the noise coefficients"),
+    "initial.lmax": Key(int, 0, lambda n: n >= 0, ">= 0 (0: the mesh's resolution)",
+                        doc="highest noise degree (0: the largest l with (l+1)^2 <= "
+                            "vertices / 4)"),
     "bending.curvature_degree": Key(int, 2, choices=(1, 2),
                                     doc="degree of the curvature auxiliary (2: default, see docs)"),
     "bending.implicit": Key(bool, True, doc="linearly implicit stiff bending part"),
@@ -83,7 +93,8 @@ KEYS: dict[str, Key] = {
     "time.dt": Key(float, None, _finite_pos, "a finite number > 0",
                    doc="time step; default 0.0012 / Gamma^2, the paper's (0.0012 when Gamma = 0; "
                        "at most half the accuracy guard's step, which it is below Gamma = 0.25)"),
-    "time.t_end": Key(float, REQUIRED, _finite_pos, "a finite number > 0"),
+    "time.t_end": Key(float, REQUIRED, _finite_pos, "a finite number > 0",
+                      doc="end time (units t_c)"),
     "time.scheme": Key(str, "euler", choices=("euler", "extrapolated"),
                        doc="euler: linearly implicit Euler (first order); extrapolated: two half "
                            "steps and Richardson extrapolation (second order, 3 solves/step)"),
@@ -91,7 +102,9 @@ KEYS: dict[str, Key] = {
                          doc="refuse a fixed step (no time.tolerance) longer than "
                              "DT_LIMIT / sigma_ref, sigma_ref the fastest linear rate "
                              "(accuracy_step); false: run any step"),
-    "time.max_steps": Key(int, 1_000_000, lambda n: n >= 1, ">= 1"),
+    "time.max_steps": Key(int, 1_000_000, lambda n: n >= 1, ">= 1",
+                          doc="a run that needs more steps fails (its state written); a scene "
+                              "with t_end / dt above it is refused"),
     "time.adaptive": Key(bool, True, doc="shorten steps whose largest node displacement would "
                                          "exceed time.max_move (then grow back to time.dt)"),
     "time.max_move": Key(float, 0.0, _finite_nonneg, "a finite number >= 0 (0: automatic)",
@@ -155,7 +168,9 @@ KEYS: dict[str, Key] = {
                          doc="degree of the spherical-harmonic fit for mode_amplitude"),
     "analysis.spectrum_lmax": Key(int, 0, lambda n: 0 <= n <= 60, "in [0, 60] (0: off)",
                                   doc="write the power spectrum S_l, l <= this, every step"),
-    "solver.quadrature_degree": Key(int, 0, lambda n: 0 <= n <= 20, "in [0, 20] (0: automatic)"),
+    "solver.quadrature_degree": Key(int, 0, lambda n: 0 <= n <= 20, "in [0, 20] (0: automatic)",
+                                    doc="one quadrature degree for every form (0: 4, as "
+                                        "accurate as 6: docs/formulation.md)"),
     "solver.lagged_lu": Key(bool, False, doc="reuse an earlier step's LU factorisation as the "
                                              "preconditioner of GMRES (refactor on demand)"),
     "solver.refactor_iterations": Key(int, 8, lambda n: 1 <= n <= 50, "an integer in [1, 50]",
@@ -168,12 +183,13 @@ KEYS: dict[str, Key] = {
 }
 
 
-def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    """A nested scene dict as flat ``"a.b"`` keys ({"time": {"dt": 1}} -> {"time.dt": 1})."""
     out: dict[str, Any] = {}
     for k, v in d.items():
         key = f"{prefix}{k}"
         if isinstance(v, dict):
-            out.update(_flatten(v, key + "."))
+            out.update(flatten(v, key + "."))
         else:
             out[key] = v
     return out
@@ -245,7 +261,7 @@ def load(source: str | Path | dict, overrides: dict[str, Any] | None = None) -> 
             raw = tomllib.loads(path.read_text())
         except tomllib.TOMLDecodeError as e:
             raise SceneError(f"{path}: not valid TOML: {e}") from e
-    flat = _flatten(raw)
+    flat = flatten(raw)
     flat.update(overrides or {})
     unknown = sorted(set(flat) - set(KEYS))
     if unknown:
@@ -283,9 +299,6 @@ def resolve(scene: dict[str, Any]) -> dict[str, Any]:
     if scene["time.tolerance"] and scene["time.scheme"] != "extrapolated":
         raise SceneError("time.tolerance needs time.scheme = \"extrapolated\" (its error "
                          "estimate is the difference of the Euler and two-half-step shapes)")
-    if scene["mesh.remesh_quality"] and not scene["output.checkpoints"]:
-        raise SceneError("mesh.remesh_quality needs output.checkpoints = true (a remesh "
-                         "replaces the checkpoint's shape and resumes from it)")
     if scene["time.stop_at_contact"] and not scene["contact.enabled"]:
         raise SceneError("time.stop_at_contact needs contact.enabled = true (first contact is "
                          "detected by the contact module's face flags)")

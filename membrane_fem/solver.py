@@ -188,23 +188,7 @@ class MembraneSolver:
                     [a_kv, None, a_kk]]
 
         a = bilinear(lam, q)
-        if assembly not in ("native", "petsc"):
-            raise ValueError(f"assembly must be 'native' or 'petsc', not {assembly!r}")
-        self.assembly = assembly
-        if assembly == "native":
-            # the tension blocks with the scalar P1 space as component 0 of vector P1 (same
-            # dofmap): dolfinx's CSR assembly needs equal row and column block sizes
-            Q3 = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
-            same = (np.array_equal(Q3.dofmap.list, self.Q.dofmap.list)
-                    and Q3.dofmap.index_map.size_local == self.Q.dofmap.index_map.size_local
-                    and np.array_equal(Q3.dofmap.index_map.ghosts,
-                                       self.Q.dofmap.index_map.ghosts))
-            if not self.comm.allreduce(same, op=MPI.LAND):
-                self.assembly = "petsc"  # not expected; the PETSc path is always right
-            else:
-                a_native = bilinear(ufl.TrialFunction(Q3)[0], ufl.TestFunction(Q3)[0])
-                self._a_native = {(i, j): f for i, row in enumerate(a_native)
-                                  for j, f in enumerate(row) if f is not None}
+        self._choose_assembly(assembly, bilinear)
         #: uniform divergence source s of the area-drift feedback (0: the exact constraint)
         self.area_source = fem.Constant(mesh, PETSc.ScalarType(0.0))
         L0 = -fpr.pressure_force(mesh, self.p, w, dx)
@@ -218,6 +202,35 @@ class MembraneSolver:
         self.c_form = fem.form(fb.curvature_rhs(mesh, eta, dx))
         # Rigid modes (mass-weighted: int r_k . w) and diagnostics.
         self.z_forms = [fem.form(ufl.inner(r, w) * dx) for r in fg.rigid_modes(mesh)]
+        self._diagnostic_forms(n, dx)
+
+        #: Accumulated wall time per phase (seconds): curvature, assemble, factor, solve.
+        self.timings: dict[str, float] = defaultdict(float)
+        self._setup_linear_algebra()
+
+    def _choose_assembly(self, assembly: str, bilinear) -> None:
+        """``native``: the blocks into dolfinx CSR (the tension blocks with the scalar P1 space
+        as component 0 of vector P1, same dofmap: dolfinx's CSR assembly needs equal row and
+        column block sizes); ``petsc``: dolfinx's blocked PETSc assembly."""
+        if assembly not in ("native", "petsc"):
+            raise ValueError(f"assembly must be 'native' or 'petsc', not {assembly!r}")
+        self.assembly = assembly
+        if assembly != "native":
+            return
+        Q3 = fem.functionspace(self.mesh, ("Lagrange", 1, (3,)))
+        same = (np.array_equal(Q3.dofmap.list, self.Q.dofmap.list)
+                and Q3.dofmap.index_map.size_local == self.Q.dofmap.index_map.size_local
+                and np.array_equal(Q3.dofmap.index_map.ghosts, self.Q.dofmap.index_map.ghosts))
+        if not self.comm.allreduce(same, op=MPI.LAND):
+            self.assembly = "petsc"  # not expected; the PETSc path is always right
+            return
+        a_native = bilinear(ufl.TrialFunction(Q3)[0], ufl.TestFunction(Q3)[0])
+        self._a_native = {(i, j): f for i, row in enumerate(a_native)
+                          for j, f in enumerate(row) if f is not None}
+
+    def _diagnostic_forms(self, n, dx) -> None:
+        """The forms of a row: D, the energies' rates and values, area, tension, volume."""
+        mesh = self.mesh
         vv = self.v
         self.D_form = fem.form(fd.dissipation(vv, vv, n, self.mu, dx))
         self.dEb_form = fem.form(fb.bending_force(mesh, self.kappa, self.kappa_b, vv, dx))
@@ -230,10 +243,6 @@ class MembraneSolver:
         self.tension_work_form = fem.form(fi.incompressibility(self.lam, self.v, dx))
         self.vol_form = fem.form(fg.volume(mesh, dx))
         self.div_form = fem.form(ufl.div(vv) ** 2 * dx)
-
-        #: Accumulated wall time per phase (seconds): curvature, assemble, factor, solve.
-        self.timings: dict[str, float] = defaultdict(float)
-        self._setup_linear_algebra()
 
     # -- set-up ---------------------------------------------------------------------------
     def _setup_linear_algebra(self) -> None:

@@ -1,8 +1,7 @@
-"""Real spherical harmonics and least-squares shape spectra (numpy/scipy, MPI-reduced).
+"""Least-squares shape spectra in real spherical harmonics (numpy/scipy, MPI-reduced).
 
-Real orthonormal harmonics on the unit sphere (int Y_lm Y_l'm' dOmega = delta):
-    Y_l0 = Y_l^0,  Y_lm = sqrt(2) (-1)^m Re Y_l^m (m > 0), Y_lm = sqrt(2) (-1)^m Im Y_l^|m| (m < 0),
-with the complex Y_l^m of ``scipy.special.sph_harm_y`` (theta polar, phi azimuth). A shape is the
+The harmonics Y_lm (real, orthonormal) are those of :mod:`meshes.harmonics`, importable from here
+too (``real_ylm``, ``real_sph_harm``, ``spherical_angles``, ``mode_index``). A shape is the
 radius r(theta, phi) about a centre c, r = sum r_lm Y_lm; the coefficients are fitted by least
 squares on the mesh vertices, every rank contributing its owned vertices to the normal equations.
 """
@@ -10,64 +9,12 @@ squares on the mesh vertices, every rank contributing its owned vertices to the 
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import sph_harm_y
 
+from meshes.harmonics import mode_index, real_sph_harm, real_ylm, spherical_angles
 
-def mode_index(lmax: int) -> list[tuple[int, int]]:
-    """(l, m) of each column of :func:`real_sph_harm`, l = 0..lmax, m = -l..l."""
-    return [(ll, mm) for ll in range(lmax + 1) for mm in range(-ll, ll + 1)]
-
-
-def real_ylm(l: int, m: int, theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
-    """Real orthonormal Y_lm at polar angle ``theta`` and azimuth ``phi``."""
-    if m == 0:
-        return np.real(sph_harm_y(l, 0, theta, phi))
-    y = sph_harm_y(l, abs(m), theta, phi)
-    sign = (-1.0) ** abs(m) * np.sqrt(2.0)
-    return sign * (np.real(y) if m > 0 else np.imag(y))
-
-
-def real_sph_harm(lmax: int, theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
-    """Matrix of all real Y_lm up to ``lmax`` at the given angles, shape (npts, (lmax+1)^2).
-
-    Fully normalised associated Legendre functions by the standard three-term recurrence in l at
-    fixed m (stable to high degree), times cos(m phi) / sin(|m| phi); the same functions as
-    :func:`real_ylm` (tested against it), ~100x faster than one scipy call per mode.
-    """
-    theta = np.asarray(theta, dtype=float)
-    phi = np.asarray(phi, dtype=float)
-    x, s = np.cos(theta), np.sin(theta)
-    out = np.empty(((lmax + 1) ** 2,) + theta.shape)  # mode-major: contiguous rows
-    pmm = np.full(theta.shape, 1.0 / np.sqrt(4.0 * np.pi))  # p_00
-    for m in range(lmax + 1):
-        if m > 0:
-            pmm = np.sqrt((2.0 * m + 1.0) / (2.0 * m)) * s * pmm
-        if m == 0:
-            cos_m, sin_m = 1.0, None
-        else:
-            cos_m, sin_m = np.sqrt(2.0) * np.cos(m * phi), np.sqrt(2.0) * np.sin(m * phi)
-        p_prev, p = None, pmm
-        for l in range(m, lmax + 1):
-            if l == m + 1:
-                p_prev, p = p, np.sqrt(2.0 * m + 3.0) * x * pmm
-            elif l > m + 1:
-                a = np.sqrt((4.0 * l * l - 1.0) / (l * l - m * m))
-                b = np.sqrt(((l - 1.0) ** 2 - m * m) / (4.0 * (l - 1.0) ** 2 - 1.0))
-                p_prev, p = p, a * (x * p - b * p_prev)
-            base = l * l + l
-            out[base + m] = p * cos_m
-            if m > 0:
-                out[base - m] = p * sin_m
-    return np.moveaxis(out, 0, -1)
-
-
-def spherical_angles(points: np.ndarray, center: np.ndarray) -> tuple[np.ndarray, ...]:
-    """(r, theta, phi) of ``points`` about ``center``."""
-    d = points - center
-    r = np.linalg.norm(d, axis=1)
-    theta = np.arccos(np.clip(d[:, 2] / np.maximum(r, 1e-300), -1.0, 1.0))
-    phi = np.arctan2(d[:, 1], d[:, 0])
-    return r, theta, phi
+__all__ = ["coefficient", "fit_coefficients", "fit_rate", "growth_rate_from_power",
+           "growth_rate_theory", "linear_window", "mode_index", "power_spectrum",
+           "real_sph_harm", "real_ylm", "spherical_angles"]
 
 
 def fit_coefficients(points: np.ndarray, center: np.ndarray, lmax: int, comm=None) -> np.ndarray:
@@ -123,7 +70,7 @@ def linear_window(t: np.ndarray, y: np.ndarray, *, tol: float = 0.002,
     """The longest run of samples [i, j) over which y(t) is a straight line.
 
     "Straight" means the RMS deviation from the least-squares line is at most ``tol`` (for
-    y = log S: a relative deviation of ~``tol``). Used to find the linear-growth window of a
+    y = log S: a relative deviation of ~``tol``). It finds the linear-growth window of a
     mode's power: before it the mesh-scale transient, after it nonlinear saturation. O(n^2) fits
     from running sums.
 

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from membrane_fem.spectral import real_sph_harm, real_ylm, spherical_angles
+from meshes.harmonics import real_sph_harm, real_ylm, spherical_angles
 
 
 def resolution_lmax(vertices: int) -> int:

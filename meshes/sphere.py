@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from meshes.check import MeshError, check_closed_oriented
+from meshes.check import MeshError, check_closed_oriented, signed_volume
 
 #: Named vertex-count presets (the paper uses 3230 for long runs, 12208 for growth rates).
 PRESETS: dict[str, int] = {"tiny": 412, "coarse": 800, "paper": 3230, "fine": 12208}
@@ -124,8 +124,6 @@ def orient_and_check(x: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.n
     inv = np.empty(len(x), dtype=np.int64)
     inv[perm] = np.arange(len(x))
     x, cells = x[perm], inv[cells]
-    from meshes.check import signed_volume
-
     if signed_volume(x, cells[:, :3]) < 0:
         flip = [0, 2, 1] if cells.shape[1] == 3 else [0, 2, 1, 3, 5, 4]
         # P2 basix order: edge 3 is opposite vertex 0 (12), 4 opposite 1 (20), 5 opposite 2 (01);

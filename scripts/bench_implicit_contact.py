@@ -1,11 +1,6 @@
 """Explicit against linearly implicit contact (``contact.implicit``): steps, cost and chatter.
 
-Each case runs twice in this process, with the contact load taken at X^n (explicit) and at
-X^n + dt v through its stiffness (implicit). Reported per case: steps, wall time, wall time per
-step and per unit simulated time, where the time goes (contact, assembly, factorisation, solve),
-a chatter index (median |ln(v_max^{n+1} / v_max^n)| over the steps in contact: 0 for a smooth
-speed history, ~0.3-1 when the speed jumps from step to step), the median step in contact, the
-power-budget residual relative to D in contact, and E_b, E_c at the end.
+What is reported per case: membrane_fem.bench.implicit_contact.
 
 Writes ``--json`` (default results/benchmarks/bench_implicit_contact.json; the tracked table:
 ``--json docs/benchmarks/bench_implicit_contact.json``), keeping the cases already in it.
@@ -15,80 +10,25 @@ Usage: ./mf python scripts/bench_implicit_contact.py [--quick] [--case NAME] [--
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import time
 from pathlib import Path
 
-import numpy as np
+from membrane_fem.bench import implicit_contact as ic
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "benchmarks" / "bench_implicit_contact.json"  # default --json
-
-COLLAPSE = {"initial": {"kind": "noise", "amplitude": 1e-3, "seed": 1},
-            "solver": {"lagged_lu": True}}
-CASES = {
-    # Gamma = 2 on 800 vertices: the explicit penalty chatters once the vesicle has collapsed
-    "gamma2_800_to_0.04": dict(COLLAPSE, gamma=2.0, mesh={"vertices": 800},
-                               time={"t_end": 0.04}, contact={"enabled": True}),
-    # Gamma = 1 on 412 vertices through first contact (tests/test_contact_dynamics.py)
-    "gamma1_412_to_0.07": dict(COLLAPSE, gamma=1.0, mesh={"vertices": 412},
-                               time={"t_end": 0.07}, contact={"enabled": True}),
-}
-QUICK = {"gamma1_412_to_0.07": CASES["gamma1_412_to_0.07"]}
-
-
-def run(raw: dict, implicit: bool) -> dict:
-    from membrane_fem import scene as sc
-    from membrane_fem.run import Simulation
-
-    contact = dict(raw["contact"], implicit=implicit)
-    scene = sc.load(dict(raw, contact=contact, output={"shapes": False}))
-    sim = Simulation(scene)
-    tick = time.perf_counter()
-    rows = sim.run(None, progress=False)
-    wall = time.perf_counter() - tick
-    touching = [r for r in rows if r["contact_flagged"] > 0]
-    v = np.array([r["max_speed"] for r in touching])
-    chatter = float(np.median(np.abs(np.diff(np.log(v))))) if len(v) > 2 else 0.0
-    last = rows[-1]
-    return {"steps": len(rows), "wall_s": wall, "wall_per_step_s": wall / len(rows),
-            "wall_per_unit_time_s": wall / last["t"],
-            "timings_s": {k: round(x, 2) for k, x in sim.solver.timings.items()},
-            **dict(sim.solver.stats),
-            "steps_in_contact": len(touching),
-            "median_dt_in_contact": float(np.median([r["dt"] for r in touching]))
-            if touching else None,
-            "chatter_index": chatter,
-            "median_abs_residual_over_D_in_contact": float(np.median(
-                [abs(r["residual"]) / r["D"] for r in touching])) if touching else None,
-            "max_abs_area_drift": max(abs(r["area_drift"]) for r in rows),
-            "t_first_contact": touching[0]["t"] if touching else None,
-            "E_b_end": last["E_b"], "E_c_end": last["E_c"], "t_end": last["t"]}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the 412-vertex case only")
-    ap.add_argument("--case", choices=sorted(CASES), help="one case")
+    ap.add_argument("--case", choices=sorted(ic.CASES), help="one case")
     ap.add_argument("--json", type=Path, default=OUT,
                     help=f"output, its other cases kept (default {OUT})")
     args = ap.parse_args()
-    cases = QUICK if args.quick else CASES
+    cases = ic.QUICK if args.quick else ic.CASES
     if args.case:
-        cases = {args.case: CASES[args.case]}
-    results = json.loads(args.json.read_text()) if args.json.exists() and not args.quick else {}
-    for name, raw in cases.items():
-        exp, imp = run(raw, False), run(raw, True)
-        results[name] = {"explicit": exp, "implicit": imp,
-                         "step_ratio": exp["steps"] / imp["steps"],
-                         "wall_speedup": exp["wall_s"] / imp["wall_s"],
-                         "E_b_end_rel_difference": imp["E_b_end"] / exp["E_b_end"] - 1.0}
-        print(name, json.dumps(results[name], indent=1), flush=True)
-        if not args.quick:
-            results["load_average_1_5_15min"] = list(os.getloadavg())
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-            args.json.write_text(json.dumps(results, indent=2) + "\n")
+        cases = {args.case: ic.CASES[args.case]}
+    ic.main(cases, args.json, args.quick)
 
 
 if __name__ == "__main__":

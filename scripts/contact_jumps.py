@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from membrane_fem.run import from_checkpoint
+from membrane_fem.simulation import from_checkpoint
 
 
 def main() -> None:
@@ -37,9 +37,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=8)
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
-    sim, step, t = from_checkpoint(args.run, {"time.tolerance": 0.0, "mesh.redistribute": False},
-                                   comm)
-    scene = sim.scene
+    sim = from_checkpoint(args.run, {"time.tolerance": 0.0, "mesh.redistribute": False}, comm)
+    step, t = sim.state.step, sim.state.t
     if sim.contact is None:
         raise SystemExit(f"{args.run}: contact is off in this run")
     c = sim.contact
@@ -50,20 +49,16 @@ def main() -> None:
         e0 = c.evaluate().energy
         held = c.held()
         flagged0 = comm.allreduce(sum(int(f.sum()) for f in held.flags), op=MPI.SUM)
-        dt = sim.solve_step(step, t, args.dt)
-        if scene["time.scheme"] == "extrapolated":
-            sim.richardson_at_start(step, t, dt)
-        row0 = sim.observe(step, t, dt)
-        sim.advance(step, t, dt)
+        dt, solves = sim.solve(args.dt, step, t)
+        row0 = sim.model.observe(step, t, dt)
+        sim.advance(dt, solves, step, t)
         e_held = c.evaluate(hold=held).energy
         e_flags = c.evaluate(flags=held.flags).energy
         e1 = c.evaluate().energy
         flagged1 = comm.allreduce(sum(int(f.sum()) for f in c.held().flags), op=MPI.SUM)
         # the force's power at X^{n+1}: the next step's first solve
-        dt1 = sim.solve_step(step + 1, t + dt, args.dt)
-        if scene["time.scheme"] == "extrapolated":
-            sim.richardson_at_start(step + 1, t + dt, dt1)
-        row1 = sim.observe(step + 1, t + dt, dt1)
+        dt1, _ = sim.solve(args.dt, step + 1, t + dt)
+        row1 = sim.model.observe(step + 1, t + dt, dt1)
         power = 0.5 * (row0["dE_c"] + row1["dE_c"]) * dt
         parts = np.array([e1 - e0, power, e_flags - e_held, e1 - e_flags, 0.0])
         parts[4] = parts[0] - parts[1:4].sum()

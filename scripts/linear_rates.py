@@ -1,88 +1,22 @@
 """Linear-theory check of the core solver (writes JSON; the same cases the tests assert).
 
-Gamma = 0 decay of single modes l = 2, 3, 4 on 412 and 800 vertices; Gamma = 1 growth of
-l = 3..6 at dt and dt/2 with the Richardson value; the fastest degree from noise at Gamma = 0.5.
-
 Usage: ./mf python scripts/linear_rates.py [--out results/benchmarks/linear_rates.json]
 (the tracked table: ``--out docs/benchmarks/linear_rates.json``)
 
-``--guard``: the measured rate of the l = 3 mode at Gamma = 0.5 against sigma dt for both
-schemes, and the ``growth`` scene at dt = 0.1 against dt = 0.001, behind the accuracy guard
-(docs/robustness.md, "Steps too long for the physics"):
+``--guard``: the accuracy guard's measurements (docs/robustness.md, "Steps too long for the
+physics"):
 ./mf python scripts/linear_rates.py --guard --out docs/benchmarks/dt_guard.json
 --doc docs/robustness.md
+
+The cases: membrane_fem.bench.linear_rates.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
-import numpy as np
-
-from membrane_fem import _backend  # noqa: F401
-from membrane_fem import scene as sc
-from membrane_fem.run import Simulation
-from membrane_fem.spectral import fit_rate, growth_rate_theory
-
-
-def mode_rate(l, gamma, dt, vertices, nsteps, skip, amplitude, **time):
-    s = sc.load({"gamma": gamma, "mesh": {"vertices": vertices},
-                 "initial": {"kind": "mode", "l": l, "amplitude": amplitude},
-                 "time": {"dt": dt, "t_end": dt * nsteps, **time}, "output": {"shapes": False}})
-    rows = Simulation(s).run(None, progress=False)
-    t = np.array([r["t"] for r in rows])[skip:]
-    a = np.array([r["mode_amplitude"] for r in rows])[skip:]
-    res = max(abs(r["residual"]) / r["D"] for r in rows[skip:])
-    return fit_rate(t, a), res
-
-
-GUARD_BEGIN, GUARD_END = "<!-- dt-guard:begin -->", "<!-- dt-guard:end -->"
-
-
-def guard(out_path: Path, doc: Path | None) -> None:
-    """The rate error against sigma dt behind the accuracy guard, and the growth scene at a
-    step twenty times the guard's (JSON; with ``doc`` the table in that page)."""
-    gamma, l = 0.5, 3
-    th = float(growth_rate_theory(l, gamma))
-    rates = []
-    for x in (0.025, 0.05, 0.1, 0.2, 0.4, 1.0):
-        for scheme in ("euler", "extrapolated"):
-            n = max(2, round(2.0 / x))  # to t = 2 / sigma, the first quarter skipped
-            r, _ = mode_rate(l, gamma, x / th, 412, n, max(1, n // 4), 1e-4,
-                             dt_check=False, scheme=scheme)
-            rates.append({"sigma_dt": x, "scheme": scheme, "dt": x / th, "rate": r,
-                          "theory": th, "rel_error": r / th - 1})
-            print(rates[-1], flush=True)
-    growth = []
-    for dt in (0.001, 0.1):
-        s = sc.load("growth", {"time.dt": dt, "time.dt_check": False, "output.shapes": False})
-        rows = Simulation(s).run(None, progress=False)
-        growth.append({"dt": dt, "sigma_dt": dt * sc.reference_rate(0.5)[0], "t": rows[-1]["t"],
-                       "D": rows[-1]["D"], "E_b": rows[-1]["E_b"]})
-        print(growth[-1], flush=True)
-    out = {"mode": {"gamma": gamma, "l": l, "vertices": 412}, "rates": rates, "growth": growth,
-           "limit": sc.DT_LIMIT}
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    out_path.write_text(json.dumps(out, indent=2) + "\n")
-    print(f"wrote {out_path}")
-    if doc is None:
-        return
-    by = {(r["sigma_dt"], r["scheme"]): r["rel_error"] for r in rates}
-    lines = ["| σ₃Δt | Δt | rate error, `euler` | rate error, `extrapolated` |",
-             "| --- | --- | --- | --- |"]
-    lines += [f"| {x:g} | {x / th:.4g} | {100 * by[(x, 'euler')]:+.1f}% | "
-              f"{100 * by[(x, 'extrapolated')]:+.2f}% |" for x in sorted({k[0] for k in by})]
-    lines += ["", "| `growth` to t = 0.25 | σ_ref·Δt | D at the end | E_b at the end |",
-              "| --- | --- | --- | --- |"]
-    lines += [f"| Δt = {g['dt']:g} | {g['sigma_dt']:.3g} | {g['D']:.4g} | {g['E_b']:.6g} |"
-              for g in growth]
-    text = doc.read_text()
-    head, rest = text.split(GUARD_BEGIN)
-    _, tail = rest.split(GUARD_END)
-    doc.write_text(f"{head}{GUARD_BEGIN}\n" + "\n".join(lines) + f"\n{GUARD_END}{tail}")
-    print(f"wrote {doc}")
+from membrane_fem.bench import linear_rates
 
 
 def main() -> None:
@@ -92,41 +26,7 @@ def main() -> None:
     ap.add_argument("--doc", type=Path, default=None,
                     help="with --guard: the page whose dt-guard table is rewritten")
     args = ap.parse_args()
-    if args.guard:
-        guard(args.out, args.doc)
-        return
-    out = {"relaxation": [], "growth_gamma1": [], "noise_gamma05": {}}
-    for l, dt in ((2, 1e-3), (3, 2.5e-4), (4, 1e-4)):
-        th = float(growth_rate_theory(l, 0.0))
-        for nv in (412, 800):
-            r, _ = mode_rate(l, 0.0, dt, nv, 30, 5, 1e-4)
-            out["relaxation"].append({"l": l, "dt": dt, "vertices": nv, "rate": r, "theory": th,
-                                      "rel_error": r / th - 1})
-            print(out["relaxation"][-1], flush=True)
-    for l in (3, 4, 5, 6):
-        th = float(growth_rate_theory(l, 1.0))
-        r1, res1 = mode_rate(l, 1.0, 4e-4, 412, 20, 3, 1e-3)
-        r2, res2 = mode_rate(l, 1.0, 2e-4, 412, 40, 6, 1e-3)
-        rx = 2 * r2 - r1
-        out["growth_gamma1"].append({"l": l, "vertices": 412, "theory": th,
-                                     "rate_dt4e-4": r1, "rate_dt2e-4": r2, "richardson": rx,
-                                     "rel_error": [r1 / th - 1, r2 / th - 1, rx / th - 1]})
-        print(out["growth_gamma1"][-1], flush=True)
-    s = sc.load({"gamma": 0.5, "mesh": {"vertices": 412},
-                 "initial": {"kind": "noise", "amplitude": 1e-4, "seed": 7},
-                 "analysis": {"spectrum_lmax": 6},
-                 "time": {"dt": 1e-3, "t_end": 0.1}, "output": {"shapes": False}})
-    rows = Simulation(s).run(None, progress=False)
-    t = np.array([r["t"] for r in rows])
-    sel = t >= 0.03
-    for l in range(2, 7):
-        r = 0.5 * fit_rate(t[sel], np.array([row[f"S_{l}"] for row in rows])[sel])
-        out["noise_gamma05"][str(l)] = {"rate": r, "theory": float(growth_rate_theory(l, 0.5))}
-    out["noise_gamma05"]["max_area_drift"] = max(abs(r["area_drift"]) for r in rows)
-    print(out["noise_gamma05"], flush=True)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(out, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    linear_rates.main(args.out, args.doc, guard_run=args.guard)
 
 
 if __name__ == "__main__":

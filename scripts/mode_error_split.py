@@ -11,14 +11,13 @@ Usage:
         --dts 3e-4,1.5e-4 --t-end 0.0108 --json docs/benchmarks/mode_error_split_g2.json
 """
 
-from __future__ import annotations  # noqa: I001  (membrane_fem._backend before dolfinx)
+from __future__ import annotations
 
 import argparse
 import json
 from pathlib import Path
 
-from membrane_fem import _backend  # noqa: F401
-from work_precision import fem_rate  # scripts/ is the script's own directory
+from membrane_fem.bench.work_precision import fem_rate
 
 
 def main() -> None:

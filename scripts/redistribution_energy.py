@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from membrane_fem.run import from_checkpoint
+from membrane_fem.simulation import from_checkpoint
 
 
 def main() -> None:
@@ -29,9 +29,10 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=6)
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
-    sim, step, t = from_checkpoint(args.run, comm=comm)
-    scene = sim.scene
-    if sim.redistribution is None:
+    sim = from_checkpoint(args.run, comm=comm)
+    step, t = sim.state.step, sim.state.t
+    model = sim.model
+    if model.redistribution is None:
         raise SystemExit(f"{args.run}: mesh.redistribute is off in this run")
 
     def energies() -> np.ndarray:
@@ -46,18 +47,16 @@ def main() -> None:
     flow, passes = np.zeros(3), np.zeros(3)
     for _ in range(args.steps):
         e0 = energies()
-        dt = sim.solve_step(step, t, args.dt)
-        if scene["time.scheme"] == "extrapolated":
-            sim.richardson_at_start(step, t, dt)
-        x_step = sim.mesh.geometry.x.copy()
-        sim.advance(step, t, dt)
+        dt, solves = sim.solve(args.dt, step, t)
+        x_step = model.positions()
+        sim.advance(dt, solves, step, t)
         e1 = energies()
-        sim.redistribute(x_step, dissipated=float("inf"))  # measure every pass: no gate
+        model.redistribute(x_step, dissipated=float("inf"))  # measure every pass: no gate
         e2 = energies()
         flow += e1 - e0
         passes += e2 - e1
         say(f"{t:.5f} {dt:.2e} " + " ".join(f"{v:+.2e}" for v in e1 - e0) + "  "
-            + " ".join(f"{v:+.2e}" for v in e2 - e1) + f"  {sim.redistribution_move:.2e}")
+            + " ".join(f"{v:+.2e}" for v in e2 - e1) + f"  {model.redistribution_move:.2e}")
         step, t = step + 1, t + dt
     say("total             " + " ".join(f"{v:+.2e}" for v in flow) + "  "
         + " ".join(f"{v:+.2e}" for v in passes))

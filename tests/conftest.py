@@ -25,16 +25,11 @@ def run_mode(l: int, gamma: float, dt: float, vertices: int, nsteps: int,
              amplitude: float = 1e-4, curvature_degree: int = 2,
              redistribute: bool = False, scheme: str = "euler") -> tuple:
     """Run a single-mode scene in-process; returns (t, amplitude, residual/D, area_drift) rows."""
-    from membrane_fem import scene as sc
-    from membrane_fem.run import Simulation
+    from membrane_fem.linear import mode_rows
 
-    s = sc.load({"gamma": gamma,
-                 "initial": {"kind": "mode", "l": l, "amplitude": amplitude},
-                 "time": {"dt": dt, "t_end": dt * nsteps, "scheme": scheme},
-                 "output": {"shapes": False},
-                 "bending": {"curvature_degree": curvature_degree},
-                 "mesh": {"vertices": vertices, "redistribute": redistribute}})
-    rows = Simulation(s).run(None, progress=False)
+    rows = mode_rows(l, gamma, dt, vertices, nsteps, amplitude, scheme=scheme,
+                     bending={"curvature_degree": curvature_degree},
+                     mesh={"redistribute": redistribute})
     t = np.array([r["t"] for r in rows])
     a = np.array([r["mode_amplitude"] for r in rows])
     res = np.array([abs(r["residual"]) / r["D"] for r in rows])
@@ -42,11 +37,16 @@ def run_mode(l: int, gamma: float, dt: float, vertices: int, nsteps: int,
     return t, a, res, drift
 
 
-def mode_rate(l, gamma, dt, vertices, nsteps, skip, **kw) -> float:
-    from membrane_fem.spectral import fit_rate
+@functools.lru_cache(maxsize=None)
+def mode_rate(l: int, gamma: float, dt: float, vertices: int, nsteps: int, skip: int,
+              amplitude: float = 1e-4, curvature_degree: int = 2,
+              redistribute: bool = False, scheme: str = "euler") -> float:
+    """The fitted rate of a single-mode run from row ``skip`` on (membrane_fem.linear)."""
+    from membrane_fem.linear import mode_rate as rate
 
-    t, a, _, _ = run_mode(l, gamma, dt, vertices, nsteps, **kw)
-    return fit_rate(t[skip:], a[skip:])
+    return rate(l, gamma, dt, vertices, nsteps, skip, amplitude, scheme=scheme,
+                bending={"curvature_degree": curvature_degree},
+                mesh={"redistribute": redistribute})[0]
 
 
 @pytest.fixture

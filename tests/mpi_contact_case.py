@@ -6,16 +6,13 @@ Usage: python tests/mpi_contact_case.py OUT.npz
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from membrane_fem.contact import ContactParams, TangentPointContact  # noqa: E402
-from membrane_fem.geometry import create_surface_mesh  # noqa: E402
-from sheets import two_sheets  # noqa: E402
+from membrane_fem.contact import ContactParams, TangentPointContact
+from membrane_fem.geometry import create_surface_mesh
+from sheets import two_sheets  # tests/, the directory of this script (sys.path[0])
 
 
 def main(out: str) -> None:

@@ -1,4 +1,4 @@
-"""Regime detectors (membrane_fem/analysis.py) on synthetic time series with known answers."""
+"""Regime detectors (membrane_fem/analysis/) on synthetic time series with known answers."""
 
 import numpy as np
 import pytest
@@ -192,7 +192,7 @@ def test_stop_at_neck_ends_the_run_at_the_first_frame_at_the_resolution(tmp_path
 
     from membrane_fem import scene as sc
     from membrane_fem.output import prepare_folder
-    from membrane_fem.run import Simulation
+    from membrane_fem.simulation import Simulation
 
     calls = []
 
@@ -200,7 +200,7 @@ def test_stop_at_neck_ends_the_run_at_the_first_frame_at_the_resolution(tmp_path
         calls.append(len(x))
         return {"r_neck": 0.3 - 0.05 * (len(calls) - 1), "z_neck": 0.0, "r_mouth": 1.0}
 
-    monkeypatch.setattr(analysis, "neck_radius", fake_neck)
+    monkeypatch.setattr(analysis.neck, "neck_radius", fake_neck)  # what frame_neck calls
     s = sc.load("relax", {"mesh.vertices": 200, "time.dt": 1e-3, "time.t_end": 0.1,
                           "output.every": 2, "time.stop_at_neck": True})
     out = prepare_folder(MPI.COMM_WORLD, tmp_path / "run", False)
@@ -290,19 +290,19 @@ def test_a_resumed_run_restores_the_neck_series_of_its_frames(tmp_path):
     from membrane_fem import checkpoint
     from membrane_fem import scene as sc
     from membrane_fem.output import prepare_folder
-    from membrane_fem.run import Simulation
+    from membrane_fem.simulation import Simulation
 
     s = sc.load("relax", {"mesh.vertices": 200, "time.dt": 1e-3, "time.t_end": 0.006,
                           "output.every": 2, "time.stop_at_neck": True})
     out = prepare_folder(MPI.COMM_WORLD, tmp_path / "run", False)
     first = Simulation(s)
     first.run(out, progress=False)
-    assert len(first.necks["t"]) == 4  # frames at steps 0, 2, 4, 6; a sphere has no neck
+    assert len(first.state.necks["t"]) == 4  # frames at steps 0, 2, 4, 6; a sphere has no neck
     ck = checkpoint.read(out, MPI.COMM_WORLD)
     again = Simulation(dict(s), resume=ck)
     again._restore_necks(out, int(ck["frames"]))
-    assert again.necks["t"] == pytest.approx(first.necks["t"])
-    assert np.all(np.isnan(again.necks["r_neck"])) and again.t_contact is None
+    assert again.state.necks["t"] == pytest.approx(first.state.necks["t"])
+    assert np.all(np.isnan(again.state.necks["r_neck"])) and again.state.t_contact is None
 
 
 @pytest.mark.parametrize("rn", [0.08, 0.2])
@@ -311,8 +311,8 @@ def test_surface_neck_does_not_depend_on_the_mesh(rn):
     one ``mesh.remesh_quality`` uses) at two resolutions and in two orientations, so no ring of
     nodes sits at the throat: the surface method recovers rn up to the chord error of flat
     triangles around a channel of radius rn (<= h^2 / (8 rn), here 0.002-0.006) on every mesh,
-    and two meshes of one resolution agree to a tenth of their edge. The nodes method (sessions
-    10-13) missed by 0.002-0.056 on the same meshes, or found no near-planar rim."""
+    and two meshes of one resolution agree to a tenth of their edge. The nodes method misses
+    by 0.002-0.056 on the same meshes, or finds no near-planar rim."""
     gpytoolbox = pytest.importorskip("gpytoolbox")
     x, tris = _revolve_mesh(_stomatocyte(rn, rt=0.12, zc=0.5, zi=0.1, m=80, m_neck=30),
                             n_phi=96)

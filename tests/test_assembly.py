@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from membrane_fem import scene as sc
-from membrane_fem.run import Simulation
+from membrane_fem.simulation import Simulation
 from membrane_fem.solver import MembraneSolver
 
 

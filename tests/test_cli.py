@@ -12,10 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from meshes.io import write_msh
-
-TINY = ["--set", "mesh.vertices=412", "--set", "time.t_end=0.004", "--set", "time.dt=0.001",
-        "--no-progress"]
+from membrane_fem.testing import BAD, BAD_MESHES, TINY, mesh_file
 
 
 def _cli(*args, cwd=None):
@@ -57,51 +54,6 @@ def test_run_writes_results(tmp_path):
     assert r.returncode == 2 and "--overwrite" in r.stderr
 
 
-def _octahedron():
-    x = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
-    t = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
-                  [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
-    return x, t
-
-
-def _mesh_file(tmp_path, kind):
-    x, t = _octahedron()
-    if kind == "open":
-        t = t[:-1]
-    elif kind == "nonmanifold":
-        x = np.vstack([x, [[0.5, 0.5, 0.5]]])
-        t = np.vstack([t, [[0, 2, 6]]])
-    elif kind == "flipped":
-        t = t.copy()
-        t[3] = t[3, [0, 2, 1]]
-    path = tmp_path / f"{kind}.msh"
-    write_msh(path, x, t)
-    return path
-
-
-BAD = [
-    (["--set", "gamma=-1"], "gamma must be"),
-    (["--set", "gamma=nan"], "gamma must be"),
-    (["--set", "time.dt=0"], "time.dt must be"),
-    (["--set", "time.dt=-0.1"], "time.dt must be"),
-    (["--set", "colour=3"], "unknown scene key"),
-    (["--set", "time.stall_steps=-1"], "time.stall_steps must be"),
-    (["--set", "initial.kind=cube"], "initial.kind must be one of"),
-    (["--set", "mesh.order=3"], "mesh.order must be one of"),
-    (["--set", "initial.l=2", "--set", "initial.m=5"], "|m| <= l"),
-    (["--set", "contact.enabled=true"], "no pressure to set xi"),
-    (["--set", "gamma=1", "--set", "contact.enabled=true", "--set", "contact.gap=0.1",
-      "--set", "contact.cutoff=0.15"], "at most half of contact.cutoff"),
-    (["--set", "gamma=1", "--set", "contact.enabled=true", "--set", "contact.cutoff=0.15"],
-     "too coarse for contact.cutoff"),
-    (["--set", "contact.depth=9"], "contact.depth must be"),
-    (["--set", "time.dt_min=0.01"], "time.dt_min"),
-    (["--set", "time.stop_at_contact=true"], "needs contact.enabled"),
-    (["--set", "initial.kind=noise", "--set", "initial.amplitude=0.1"],
-     "inverted or degenerate"),
-]
-
-
 @pytest.mark.parametrize("extra,message", BAD)
 def test_bad_scene_values(tmp_path, extra, message):
     out = tmp_path / "out"
@@ -111,12 +63,10 @@ def test_bad_scene_values(tmp_path, extra, message):
     assert not (out / "status.json").exists()
 
 
-@pytest.mark.parametrize("kind,message", [("open", "open surface"),
-                                          ("nonmanifold", "non-manifold"),
-                                          ("flipped", "inconsistent orientation")])
+@pytest.mark.parametrize("kind,message", BAD_MESHES)
 def test_bad_meshes(tmp_path, kind, message):
     out = tmp_path / "out"
-    path = _mesh_file(tmp_path, kind)
+    path = mesh_file(tmp_path, kind)
     r = _cli("run", "relax", "--out", str(out), *TINY, "--set", f"mesh.file='{path}'")
     assert r.returncode == 2, r.stderr
     assert message in r.stderr

@@ -282,7 +282,7 @@ def test_held_contact_set_is_continuous_across_the_cutoff():
     """``evaluate(hold=held())`` keeps the pairs and the subdivision of the base state: under a
     dilation (alpha = 4: E_c is scale invariant) the held energy is unchanged while pairs leave
     the cutoff of a fresh evaluation, and its Taylor remainder along the dilation is second
-    order (the error estimate of a step relies on both, membrane_fem/run.py)."""
+    order (the error estimate of a step relies on both, membrane_fem/simulation.py)."""
     x, c = two_sheets(8, 1.0, 0.1, order=2, bend=0.5, offset=0.013)
     mesh = _mesh(x, c)
     ct = TangentPointContact(mesh, ContactParams(xi=1.0, depth=1, cutoff=0.3, flag_pressure=50.0))

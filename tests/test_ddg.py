@@ -1,4 +1,4 @@
-"""The DDG Stokes baseline (membrane_fem/ddg.py): geometry, exact gradients, the Onsager solve,
+"""The DDG Stokes baseline (membrane_fem/ddg/): geometry, exact gradients, the Onsager solve,
 and the Gamma = 0 relaxation of l = 2 against the linear theory (docs/ddg.md).
 
 Pure numpy/scipy (no dolfinx); the whole file runs in well under a minute on one core.

@@ -71,7 +71,7 @@ def test_power_residual_linear_in_dt():
 @pytest.fixture(scope="module")
 def noise_run():
     from membrane_fem import scene as sc
-    from membrane_fem.run import Simulation
+    from membrane_fem.simulation import Simulation
 
     s = sc.load({"gamma": 0.5, "mesh": {"vertices": 412},
                  "initial": {"kind": "noise", "amplitude": 1e-4, "seed": 7},
@@ -116,7 +116,7 @@ def test_energy_changes_match_the_integrated_powers_at_second_order():
     is the time error of the integral only, O(dt^2): measured 1.2% and 0.33% of int D at
     dt = 1.2e-3 and 6e-4 (0.085% at 3e-4)."""
     from membrane_fem import scene as sc
-    from membrane_fem.run import Simulation
+    from membrane_fem.simulation import Simulation
 
     frac = []
     for dt, n in ((1.2e-3, 20), (6e-4, 40)):

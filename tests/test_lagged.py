@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from membrane_fem import scene as sc
-from membrane_fem.run import Simulation
+from membrane_fem.simulation import Simulation
 
 
 def _run(**solver):

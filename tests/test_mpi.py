@@ -81,7 +81,7 @@ def test_contact_independent_of_partition(tmp_path):
     assert np.abs(s["grad"] - p["grad"]).max() <= 1e-10 * scale
     assert np.abs(s["H"]).max() > 0
     assert np.abs(s["H"] - p["H"]).max() <= 1e-10 * np.abs(s["H"]).max()
-    # the held contact model (membrane_fem/run.py's error estimate) on two ranks
+    # the held contact model (membrane_fem/simulation.py's error estimate) on two ranks
     for r in (s, p):
         assert int(r["held_npairs"]) == int(r["npairs"]) > int(r["fresh_npairs"])
         assert float(r["held_energy"]) == pytest.approx(float(s["energy"]), rel=1e-10)

@@ -82,7 +82,7 @@ def test_overwrite_replaces_a_run_folder(finished_run, tmp_path):
 def test_python_api_refuses_an_existing_run(finished_run, tmp_path):
     from mpi4py import MPI
 
-    from membrane_fem.run import Simulation
+    from membrane_fem.simulation import Simulation
 
     before = _files(finished_run)
     scene = sc.load("relax", {"mesh.vertices": 200, "time.dt": 1e-3, "time.t_end": 2e-3,
@@ -176,14 +176,13 @@ def test_series_line_endings_and_integer_columns(finished_run, tmp_path):
 def test_large_mesh_is_announced_before_meshing(monkeypatch, caplog):
     from mpi4py import MPI
 
-    from membrane_fem import run as mr
-    from meshes import sphere
+    from membrane_fem import build as mr
     from meshes.check import MeshError
 
     def no_meshing(n, order):
         raise MeshError("stopped before meshing")
 
-    monkeypatch.setattr(sphere, "sphere_arrays", no_meshing)
+    monkeypatch.setattr(mr, "sphere_arrays", no_meshing)
     logger = logging.getLogger("membrane_fem")
     monkeypatch.setattr(logger, "propagate", True)
     scene = sc.load("growth", {"mesh.vertices": 2_000_000})

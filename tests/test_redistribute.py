@@ -50,8 +50,8 @@ def test_sheared_sphere_recovers_quality_on_the_sphere(comm):
 def test_fraction_scales_the_whole_pass(comm):
     """``apply(fraction=f)``: every node, vertex and edge, moves by f times the full pass's
     correction (to first order; the error-controlled steps' share of a step, docs/formulation.md).
-    A first version scaled the vertices only and snapped the edge nodes back to their chord
-    midpoints in full at every pass."""
+    Scaling the vertices only, with the edge nodes snapped back to their chord midpoints in
+    full at every pass, would fail the edge-node check."""
     disp = {}
     for f in (1.0, 0.25):
         mesh = _twisted_sphere(comm)
@@ -122,7 +122,7 @@ def _gated(eta: float | None, steps: int = 8):
     """Gamma = 1, l = 4 growth on 412 vertices: rows and the simulation, with passes gated by
     ``mesh.redistribute_energy = eta`` (None: no redistribution)."""
     from membrane_fem import scene as sc
-    from membrane_fem.run import Simulation
+    from membrane_fem.simulation import Simulation
 
     mesh = {"vertices": 412, "redistribute": eta is not None,
             "redistribute_energy": eta or 0.0}
@@ -145,7 +145,7 @@ def test_energy_gate_undoes_the_passes_that_move_e_b():
     always, _ = _gated(0.0)
     lagrange, _ = _gated(None)
     logged, sim_all = _gated(1e9)
-    assert sim_all.redistribution_undone == 0
+    assert sim_all.counters.redistribution_undone == 0
     eb = lambda rows: np.array([r["E_b"] for r in rows])  # noqa: E731
     np.testing.assert_allclose(eb(logged), eb(always), rtol=0, atol=1e-12)
     assert np.abs(eb(always) - eb(lagrange)).max() > 1e-6  # the passes do change E_b
@@ -156,7 +156,7 @@ def test_energy_gate_undoes_the_passes_that_move_e_b():
 
     assert np.all(ratios(logged) > 0) and ratios(logged).max() < 1e-2, ratios(logged)
     none, sim_none = _gated(1e-30)
-    assert sim_none.redistribution_undone == len(none) - 1
+    assert sim_none.counters.redistribution_undone == len(none) - 1
     np.testing.assert_allclose(eb(none), eb(lagrange), rtol=0, atol=1e-12)
     assert all(r["redistribution_move"] == 0 for r in none)
     eta = float(np.median(ratios(none)))

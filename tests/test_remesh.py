@@ -14,7 +14,8 @@ from test_cli import _cli, _rows
 from test_mpi import _mpiexec
 from test_shapes_vtk import assert_series
 
-from membrane_fem.remesh import area_volume, inverted, remesh, remesh_checkpoint, split_p2
+from membrane_fem.remesh import area_volume, inverted, remesh, split_p2
+from membrane_fem.remeshing import remesh_checkpoint
 from meshes.check import MeshError, check_closed_oriented
 from meshes.sphere import sphere_arrays
 
@@ -123,8 +124,15 @@ def test_run_remeshes_below_the_quality_threshold_and_goes_on(tmp_path):
 def test_remesh_quality_is_validated(tmp_path):
     r = _cli(*REMESH_RUN[:-1], "--set", "mesh.remesh_quality=0.9", "--out", str(tmp_path / "b"))
     assert r.returncode == 2 and "mesh.remesh_quality" in r.stderr
-    r = _cli(*REMESH_RUN[:-1], "--set", "output.checkpoints=false", "--out", str(tmp_path / "c"))
-    assert r.returncode == 2 and "needs output.checkpoints" in r.stderr
+
+
+def test_remeshing_needs_no_checkpoints(tmp_path):
+    """The remesh happens in memory: without checkpoints the run remeshes all the same."""
+    out = tmp_path / "c"
+    r = _cli(*REMESH_RUN, "--set", "output.checkpoints=false", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    status = json.loads((out / "status.json").read_text())
+    assert status["remeshes"] >= 1 and not (out / "checkpoint.npz").exists()
 
 
 @pytest.mark.skipif(_mpiexec() is None, reason="no mpiexec next to the interpreter or on PATH")

@@ -3,7 +3,8 @@
 Figures and tables under docs/ are tracked; a script writes there only when its output path is
 given on the command line (``--out docs/figures/x.png``, ``--json docs/benchmarks/x.json``, ...).
 Every default output is under results/ (gitignored). Checked statically, by parsing each script
-with ``ast`` (nothing is run):
+and each library module that holds a figure, benchmark or sweep driver (:data:`DRIVERS`: the
+scripts' flags are passed to these) with ``ast`` (nothing is run):
 
 1. the default of every ``add_argument`` whose option is an output (:data:`OUTPUT_FLAGS`, told
    apart from inputs by name) must be None or a path under results/;
@@ -13,9 +14,11 @@ with ``ast`` (nothing is run):
    ``np.save*``, ``shutil.copy*``, ``imageio`` writers) has a path that, following module
    constants, local names, function defaults and the ``args.X`` defaults, can be in docs/.
 
-Paths are followed symbolically: ``Path(__file__).resolve().parents[1]`` is the repository
-root, ``/`` joins, ``a or b`` and ``a if c else b`` may be either, and anything else (a run
-folder from the command line, a function parameter without default) is unknown and not checked.
+Paths are followed symbolically: ``Path(__file__).resolve().parents[k]`` is the folder k + 1
+levels above the file (the repository root for a script with k = 1, for a driver module in
+membrane_fem/figures/ with k = 2), ``/`` joins, ``a or b`` and ``a if c else b`` may be either,
+and anything else (a run folder from the command line, a function parameter without default) is
+unknown and not checked.
 """
 
 from __future__ import annotations
@@ -28,6 +31,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted((ROOT / "scripts").glob("*.py"))
+#: The library modules behind the scripts: figure, benchmark and sweep drivers.
+DRIVERS = sorted([*(ROOT / "membrane_fem" / "figures").glob("*.py"),
+                  *(ROOT / "membrane_fem" / "bench").glob("*.py"),
+                  ROOT / "membrane_fem" / "sweep.py"])
 
 #: Options that name a file or folder a script writes.
 OUTPUT_FLAGS = frozenset({"--out", "--json", "--figure", "--series", "--png", "--doc", "--movie",
@@ -50,8 +57,9 @@ def _in_docs(path: str | None) -> bool:
 class _Paths:
     """Symbolic values of path expressions in one script (strings relative to the root)."""
 
-    def __init__(self, tree: ast.Module, name: str):
+    def __init__(self, tree: ast.Module, name: str, path: str):
         self.name = name
+        self.path = path
         self.names: dict[str, list[ast.expr]] = {}
         self.defaults: dict[str, list[ast.expr]] = {}
         self.options: list[tuple[str, ast.expr | None, ast.Call]] = []
@@ -97,7 +105,7 @@ class _Paths:
             return [node.value if isinstance(node.value, str) else UNKNOWN]
         if isinstance(node, ast.Name):
             if node.id == "__file__":
-                return [f"scripts/{self.name}"]
+                return [self.path]
             found = self.names.get(node.id)
             return [x for n in found for x in v(n)] if found else [UNKNOWN]
         if isinstance(node, ast.JoinedStr):
@@ -182,10 +190,11 @@ def _write_mode(call: ast.Call, index: int) -> bool:
         and any(c in mode.value for c in "wax")
 
 
-def problems(source: str, name: str) -> list[str]:
-    """What in the script ``name`` (its ``source``) writes into docs/ by default."""
+def problems(source: str, name: str, path: str | None = None) -> list[str]:
+    """What in the script ``name`` (its ``source``; ``path``: its file relative to the root,
+    default scripts/``name``) writes into docs/ by default."""
     tree = ast.parse(source)
-    paths = _Paths(tree, name)
+    paths = _Paths(tree, name, path or f"scripts/{name}")
     found = []
     for flag, default, call in paths.options:
         values = [p for p in paths.values(default) if p is not None] if default is not None \
@@ -209,6 +218,18 @@ def problems(source: str, name: str) -> list[str]:
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.name)
 def test_no_default_output_in_docs(script):
     assert problems(script.read_text(), script.name) == []
+
+
+@pytest.mark.parametrize("module", DRIVERS, ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_default_output_of_a_driver_in_docs(module):
+    rel = str(module.relative_to(ROOT))
+    assert problems(module.read_text(), module.name, rel) == []
+
+
+def test_the_drivers_are_found():
+    names = {str(p.relative_to(ROOT)) for p in DRIVERS}
+    assert {"membrane_fem/figures/folding.py", "membrane_fem/bench/adaptive.py",
+            "membrane_fem/sweep.py"} <= names
 
 
 def test_results_is_ignored():
@@ -250,3 +271,16 @@ def test_the_check_finds_a_reintroduced_default(body):
 def test_the_check_accepts_results_and_inputs(body):
     name = "fig_timescales.py"  # its --tb is a known input
     assert problems(HEAD + body, name) == []
+
+
+LIBRARY_HEAD = 'from pathlib import Path\nROOT = Path(__file__).resolve().parents[2]\n'
+
+
+def test_the_check_follows_a_driver_modules_root():
+    """In membrane_fem/figures/x.py, parents[2] is the root: a default figure under its
+    docs/ is found, one under results/ is not."""
+    where = "membrane_fem/figures/example.py"
+    bad = 'def main(out=None):\n    fig.savefig(out or ROOT / "docs" / "figures" / "x.png")\n'
+    good = 'def main(out=None):\n    fig.savefig(out or ROOT / "results" / "figures" / "x.png")\n'
+    assert problems(LIBRARY_HEAD + bad, "example.py", where)
+    assert problems(LIBRARY_HEAD + good, "example.py", where) == []

@@ -1,4 +1,5 @@
-"""Real spherical harmonics and the least-squares shape fit (membrane_fem/spectral.py)."""
+"""Real spherical harmonics (meshes/harmonics.py, imported through membrane_fem/spectral.py)
+and the least-squares shape fit (membrane_fem/spectral.py)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Error-controlled time steps (``time.tolerance``, docs/formulation.md "Time-step control")."""
+"""Error-controlled time steps (``time.tolerance``; docs/formulation.md, "Error-controlled
+steps")."""
 
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ def test_tolerance_needs_the_extrapolated_scheme():
 def controlled():
     """Gamma = 1, l = 4 growth on 412 vertices from the paper's dt, at two tolerances
     (to t = 0.02; fixed steps of 1.2e-3 take 17)."""
-    from membrane_fem.run import Simulation
+    from membrane_fem.simulation import Simulation
 
     runs = {}
     for tol in (0.1, 0.05):
@@ -76,7 +77,7 @@ def test_roundoff_estimate_is_unresolved_not_rejected():
     t = 0.024 (800 vertices, measured). Now such steps are accepted as unresolved and take the
     nominal dt. The floor itself must sit above F's round-off: F is translation invariant, and
     a translated shape's F differs by < 2e-14 relative (measured up to 1.55e-14 on 3230)."""
-    from membrane_fem.run import ENERGY_ROUNDOFF, Simulation
+    from membrane_fem.simulation import ENERGY_ROUNDOFF, Simulation
 
     s = sc.load({"gamma": 1.0, "mesh": {"vertices": 800},
                  "initial": {"kind": "noise", "amplitude": 1e-7, "seed": 1},
@@ -87,8 +88,9 @@ def test_roundoff_estimate_is_unresolved_not_rejected():
     sim = Simulation(s)
     rows = sim.run(None, progress=False)
     err = np.array([r["step_error"] for r in rows[:-1]])
-    assert np.isnan(err).sum() == sim.steps_unresolved >= 5, err
-    assert sim.steps_rejected <= 2 and len(rows) <= 25, (sim.steps_rejected, len(rows))
+    assert np.isnan(err).sum() == sim.counters.steps_unresolved >= 5, err
+    rejected = sim.counters.steps_rejected
+    assert rejected <= 2 and len(rows) <= 25, (rejected, len(rows))
     dt = np.array([r["dt"] for r in rows[:-2]])
     after = np.flatnonzero(np.isnan(err[:-2]))[:-1] + 1  # steps that follow an unresolved one
     assert np.all(dt[after] <= 1.2e-3 * (1 + 1e-12)), dt  # blind: not above the nominal step
@@ -111,7 +113,7 @@ def test_second_half_step_holds_the_contact_set(hold):
     between two contact sets and dt fell from 3e-4 to 1e-10 (docs/robustness.md). Each trial
     evaluates contact at X^n afresh, then at X_{1/2} (held, or afresh without the hold), then
     the two end shapes for the estimate (held)."""
-    from membrane_fem.run import Simulation
+    from membrane_fem.simulation import Simulation
 
     s = sc.load({"gamma": 1.0, "mesh": {"vertices": 412},
                  "initial": {"kind": "noise", "amplitude": 1e-3, "seed": 1},
@@ -153,13 +155,13 @@ def test_a_stalled_run_stops_with_its_state_written(tmp_path):
     hand). The stall is forced here by a controller that keeps proposing dt / 1e6."""
     import json
 
-    from membrane_fem.run import RunFailure, Simulation
+    from membrane_fem.simulation import RunFailure, Simulation
 
     s = sc.load({"gamma": 1.0, "mesh": {"vertices": 412},
                  "time": {"dt": 1e-3, "t_end": 4e-3, "dt_min": 1e-12, "stall_steps": 6},
                  "output": {"every": 2}})
     sim = Simulation(s)
-    sim.next_dt = lambda dt, max_speed: 1e-9
+    sim.controller.next_dt = lambda dt, max_speed, error: 1e-9
     (tmp_path / "run").mkdir()
     with pytest.raises(RunFailure, match="stalled: the last 6 steps"):
         sim.run(tmp_path / "run", progress=False)

@@ -47,6 +47,10 @@ MPI_RTOL = 1e-8
 #: cases also run on 2 ranks and compared with the serial pins (implicit contact included: its
 #: stiffness keeps the same pair terms on every partition, TangentPointContact.stiffness)
 MPI_CASES = ["growth", "collapse_explicit", "collapse_implicit"]
+#: the default suite reruns these pins (one of each kind: relaxation, implicit contact, error
+#: control with rejections, resume, remesh); the others, and the 2-rank and SIGTERM runs, are
+#: ``-m slow`` (the default suite's time budget)
+DEFAULT_CASES = ("relax", "collapse_implicit", "extrapolated_tol", "resume", "remesh")
 #: time-series columns not compared (wall-clock or non-deterministic): none
 EXCLUDED_COLUMNS: tuple[str, ...] = ()
 #: integer columns: equal
@@ -142,7 +146,9 @@ def _rerun(name: str, out: Path, ranks: int = 1) -> dict:
     return pins.read_folder(out)
 
 
-@pytest.mark.parametrize("name", list(pins.CASES))
+@pytest.mark.parametrize("name", [n if n in DEFAULT_CASES
+                                  else pytest.param(n, marks=pytest.mark.slow)
+                                  for n in pins.CASES])
 def test_serial_trajectory_matches_pin(tmp_path, name):
     pin = pins.load(name)
     assert pin["runs"] == pins.CASES[name]["runs"], "make_pins.CASES changed: regenerate the pin"
@@ -154,6 +160,7 @@ def test_serial_trajectory_matches_pin(tmp_path, name):
 
 
 @pytest.mark.skipif(pins.mpiexec() is None, reason="no mpiexec next to the interpreter or on PATH")
+@pytest.mark.slow
 @pytest.mark.parametrize("name", MPI_CASES)
 def test_two_ranks_match_serial_pin(tmp_path, name):
     pin = pins.load(name)
@@ -162,6 +169,7 @@ def test_two_ranks_match_serial_pin(tmp_path, name):
     assert not problems, "\n".join(problems)
 
 
+@pytest.mark.slow
 def test_sigterm_then_resume_gives_the_growth_pin(tmp_path):
     """The growth case stopped by SIGTERM after a few rows (wherever it stops: the step is
     timing-dependent) and resumed gives the pinned uninterrupted trajectory."""
