@@ -112,3 +112,39 @@ def test_remeshing_needs_no_output_folder():
     assert sim.counters.remeshes >= 1 and sim.state.t == pytest.approx(0.01)
     steps = [int(r["step"]) for r in result.rows]
     assert steps[-1] == sim.state.step and sorted(set(steps)) == list(range(steps[-1] + 1))
+
+
+def test_mesh_failure_remeshes_from_the_last_checkpoint(tmp_path, monkeypatch):
+    """An element that would invert (a step-limiter stop) with mesh.remesh_quality: the run goes
+    back to its last checkpoint, remeshes that shape and goes on; the folder keeps one
+    consistent series (rows after the checkpoint are written again, once)."""
+    import json
+
+    import membrane_fem as mf
+    from membrane_fem.analysis import read_timeseries
+    from membrane_fem.controller import StepController
+    from membrane_fem.shapes_vtk import read_pvd
+
+    limit = StepController.limit
+    failed = []
+
+    def flaky(self, model, scheme, load, at, dt):
+        if at[0] == 7 and not failed:  # once, two steps after the checkpoint of step 5
+            failed.append(at)
+            raise RunFailure(*at, "1 element(s) would invert (forced)", mesh_failure=True)
+        return limit(self, model, scheme, load, at, dt)
+
+    monkeypatch.setattr(StepController, "limit", flaky)
+    out = tmp_path / "run"
+    result = mf.run("growth", {"mesh.vertices": 412, "time.dt": 1e-3, "time.t_end": 0.012,
+                               "output.every": 5, "mesh.remesh_quality": 0.05}, out=out)
+    assert failed == [(7, pytest.approx(0.007))] and result.status == "finished"
+    status = json.loads((out / "status.json").read_text())
+    assert status["status"] == "finished" and status["remeshes"] == 1
+    ts = read_timeseries(out)
+    assert list(ts["step"]) == list(range(13))  # every step once, 5 and 6 not twice
+    frames = (out / "frames.csv").read_text().splitlines()[1:]
+    assert [int(f.split(",")[1]) for f in frames] == [0, 5, 10, 12]
+    assert [k for k, _ in read_pvd(out / "shapes.pvd")] == [0, 1, 2, 3]
+    meta = json.loads((out / "meta.json").read_text())
+    assert [r["step"] for r in meta["remeshes"]] == [5]
