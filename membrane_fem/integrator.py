@@ -91,8 +91,11 @@ class Integrator:
         return self.state.wall + time.perf_counter() - self._t_wall
 
     def call(self, hook: str, *args) -> None:
+        """Each monitor's ``hook``, in order (a monitor may have only some of the hooks)."""
         for m in self.monitors:
-            getattr(m, hook)(self, *args)
+            fn = getattr(m, hook, None)
+            if fn is not None:
+                fn(self, *args)
 
     def run(self) -> Outcome:
         """Run to the end; the monitors' ``finish`` always runs. Raises :class:`RunFailure`."""

@@ -24,6 +24,7 @@ from typing import Any, Callable
 import numpy as np
 
 from membrane_fem import checkpoint
+from membrane_fem.budget import InstantBudget
 from membrane_fem.geometry import geometry_order
 from membrane_fem.output import RunOutput
 from membrane_fem.shapes_vtk import ShapeSeries
@@ -220,6 +221,8 @@ def folder_monitors(comm, out: Path, scene: dict[str, Any], columns: list[str],
     """The monitors of a run folder, in the order the loop calls them."""
     writer = RunOutput(comm, out, scene, columns, resume=resume)
     monitors: list[Monitor] = [TimeSeries(writer), Frames(writer, scene)]
+    if scene["output.instant_budget"]:
+        monitors.append(InstantBudget(out, keep=writer.nframes))
     if scene["output.checkpoints"]:
         monitors.append(Checkpoints(out, writer))
     monitors.append(Status(writer))

@@ -138,6 +138,11 @@ KEYS: dict[str, Key] = {
     "output.every": Key(int, 10, lambda n: n >= 1, "an integer >= 1",
                         doc="write a shape frame every N steps (timeseries: every step)"),
     "output.shapes": Key(bool, True, doc="write the shape series (shapes.pvd, shapes/*.vtu)"),
+    "output.instant_budget": Key(bool, False,
+                                 doc="also solve the instantaneous Onsager problem at every "
+                                     "frame and write its power budget to budget.csv (the "
+                                     "paper's Fig. 3 identity; one extra solve per frame on a "
+                                     "solver of its own: the trajectory is unchanged)"),
     "output.checkpoints": Key(bool, True, doc="write checkpoint.npz at every frame (for "
                                                 "--resume)"),
     "output.snapshots": Key(bool, True, doc="also write each frame as frames/NNNN.npz "

@@ -148,3 +148,16 @@ def test_mesh_failure_remeshes_from_the_last_checkpoint(tmp_path, monkeypatch):
     assert [k for k, _ in read_pvd(out / "shapes.pvd")] == [0, 1, 2, 3]
     meta = json.loads((out / "meta.json").read_text())
     assert [r["step"] for r in meta["remeshes"]] == [5]
+
+
+def test_a_monitor_may_have_only_some_hooks():
+    import membrane_fem as mf
+
+    class Count:  # no base class, one hook
+        n = 0
+
+        def row(self, run, row):
+            Count.n += 1
+
+    mf.run("relax", {"mesh.vertices": 412, "time.t_end": 0.006}, monitors=(Count(),))
+    assert Count.n == 4
