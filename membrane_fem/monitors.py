@@ -130,7 +130,7 @@ class Frames(Monitor):
         if self.shapes_on and self.shapes is None:
             self.rebuilt(run)
         if self.shapes is not None:
-            self.shapes.write(frame=frame.index, t=frame.t)
+            self.shapes.write(frame=frame.index, t=frame.t, surface=frame.surface)
         if self.snapshots and frame.surface is not None and run.comm.rank == 0:
             x, cells = frame.surface
             folder = self.writer.folder / "frames"

@@ -128,10 +128,12 @@ class ShapeSeries:
             out[node, cols] = f.x.array.reshape(len(node), -1)
         return out
 
-    def write(self, *, frame: int, t: float) -> None:
-        """Write frame ``frame`` (time ``t``) and list it in ``shapes.pvd`` (collective)."""
+    def write(self, *, frame: int, t: float, surface: tuple | None = None) -> None:
+        """Write frame ``frame`` (time ``t``) and list it in ``shapes.pvd`` (collective).
+        ``surface``: the frame's ``gather_surface`` result if the caller has it (on every
+        rank), gathered here otherwise."""
         mesh = self.solver.mesh
-        x, cells = gather_surface(mesh)
+        x, cells = surface if surface is not None else gather_surface(mesh)
         values = gather_nodal(mesh, self._nodal())
         if mesh.comm.rank != 0:
             return

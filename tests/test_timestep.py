@@ -72,11 +72,12 @@ def test_step_follows_the_tolerance(controlled):
 
 
 def test_roundoff_estimate_is_unresolved_not_rejected():
-    """From noise of amplitude 1e-7 a step's energy change is a few ulps of F. The estimate is
-    then round-off: before ENERGY_ROUNDOFF it rejected 21 of 73 trials and took 52 steps to
-    t = 0.024 (800 vertices, measured). Now such steps are accepted as unresolved and take the
-    nominal dt. The floor itself must sit above F's round-off: F is translation invariant, and
-    a translated shape's F differs by < 2e-14 relative (measured up to 1.55e-14 on 3230)."""
+    """From noise of amplitude 1e-7 a step's energy change is a few ulps of F, and the estimate
+    is round-off: without the floor (ENERGY_ROUNDOFF = 0) this run fails at t = 0.0084 with the
+    step below time.dt_min = 1.2e-6 (800 vertices; docs/formulation.md). With it such steps are
+    accepted as unresolved and take the nominal dt. The floor itself must sit above F's
+    round-off: F is translation invariant, and a translated shape's F differs by < 2e-14
+    relative (measured up to 1.55e-14 on 3230)."""
     from membrane_fem.simulation import ENERGY_ROUNDOFF, Simulation
 
     s = sc.load({"gamma": 1.0, "mesh": {"vertices": 800},
