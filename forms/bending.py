@@ -71,3 +71,10 @@ def implicit_blocks(mesh, v, w, k, eta, kappa_n, kappa_b: float, dt, theta: floa
     a_kv = -theta * c * ufl.inner(ufl.grad(v), ufl.grad(eta)) * dx
     L_v = -theta * c * ufl.inner(ufl.grad(kappa_n), ufl.grad(w)) * dx
     return a_vk, a_kv, a_kk, L_v, L_k
+
+
+def history_rhs(v_hist, eta, kappa_b: float, dx) -> ufl.Form:
+    """-kappa_b/2 int grad v_hist : grad eta: the curvature row's term when the new position is
+    X + dt_c (v - v_hist) rather than X + dt_c v (the BDF2 scheme solves on the extrapolated
+    shape X* and moves to X* + beta dt (v - v_hist), docs/formulation.md)."""
+    return -0.5 * kappa_b * ufl.inner(ufl.grad(v_hist), ufl.grad(eta)) * dx

@@ -1,11 +1,13 @@
 """Checkpoints: the whole state of a run in one partition-independent file, written atomically.
 
-The model has no history beyond the shape: the state at step n is the node positions X^n (all
-P2 geometry nodes, in input numbering, with the cells), t^n, the trial step of step n, and the
-bookkeeping of the output folder (rows and frames written, the initial area). Rank 0 gathers it
-and writes ``checkpoint.npz`` through a temporary file and ``os.replace``, so a run killed at any
-moment leaves either the previous checkpoint or the new one, never a torn file. A resume may
-use any number of ranks: the mesh is rebuilt from the stored arrays and distributed anew.
+The state at step n is the node positions X^n (all P2 geometry nodes, in input numbering, with
+the cells), t^n, the trial step of step n, the bookkeeping of the output folder (rows and frames
+written, the initial area) and what the time scheme keeps of earlier steps (the ``history_``
+arrays of the bdf2 scheme: node fields in the same numbering; none after a remesh). Rank 0
+gathers it and writes ``checkpoint.npz`` through a temporary file and ``os.replace``, so a run
+killed at any moment leaves either the previous checkpoint or the new one, never a torn file. A
+resume may use any number of ranks: the mesh is rebuilt from the stored arrays and distributed
+anew.
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ from mpi4py import MPI
 from membrane_fem.geometry import gather_surface
 
 NAME = "checkpoint.npz"
+#: The prefix of the time scheme's history arrays (node fields in input numbering).
+HISTORY = "history_"
 
 
 class CheckpointError(RuntimeError):
@@ -73,4 +77,8 @@ def read(folder: Path, comm: MPI.Comm) -> dict[str, Any]:
         scalars["x"], scalars["cells"] = data["x"], data["cells"]
     else:
         scalars["x"] = scalars["cells"] = None
+    # the scheme's history fields (membrane_fem/schemes.py), on every rank
+    history = comm.bcast({k: v for k, v in data.items() if k.startswith(HISTORY) and v.ndim}
+                         if comm.rank == 0 else None, root=0)
+    scalars.update(history)
     return scalars

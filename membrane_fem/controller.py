@@ -3,9 +3,9 @@ every step, in one place.
 
 - the move limit (``time.adaptive``): a step whose largest node displacement would exceed
   ``time.max_move``, or whose update would invert an element, is solved again shorter;
-- the error control (``time.tolerance``, with the extrapolated scheme): a trial step is taken
-  and accepted if its energy-error estimate is within the tolerance, else the same step is
-  tried again shorter; step lengths lie on the grid ``time.dt 2^(k/8)``;
+- the error control (``time.tolerance``, with the extrapolated or bdf2 scheme): a trial step
+  is taken and accepted if its energy-error estimate is within the tolerance, else the same
+  step is tried again shorter; step lengths lie on the grid ``time.dt 2^(k/8)``;
 - ``time.dt_min`` (a step that would have to be shorter stops the run, with the remedy) and
   ``time.dt_max``; the next step's trial length.
 """

@@ -190,6 +190,25 @@ def gather_surface(mesh: dmesh.Mesh) -> tuple[np.ndarray, np.ndarray] | tuple[No
     return x, cells
 
 
+def gather_nodes(mesh: dmesh.Mesh, values: np.ndarray) -> np.ndarray | None:
+    """A field on the geometry nodes (local, with ghosts; shape (nodes, k)) on rank 0 in input
+    node numbering, as :func:`gather_surface` numbers the nodes; None on other ranks."""
+    gid = np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)
+    parts = mesh.comm.gather((gid, np.asarray(values)), root=0)
+    if mesh.comm.rank != 0:
+        return None
+    n = 1 + max(int(p[0].max(initial=-1)) for p in parts)
+    out = np.zeros((n, *np.shape(values)[1:]))
+    for ids, vals in parts:
+        out[ids] = vals
+    return out
+
+
+def local_nodes(mesh: dmesh.Mesh, values: np.ndarray) -> np.ndarray:
+    """The local geometry nodes' rows (with ghosts) of a field in input node numbering."""
+    return np.asarray(values)[np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)]
+
+
 def count_self_intersections(mesh: dmesh.Mesh) -> int:
     """Global number of intersecting flat sub-triangle pairs of the surface mesh
     (:func:`membrane_fem.intersect.self_intersections` on the gathered surface)."""

@@ -85,17 +85,22 @@ class Integrator:
         self.last_remesh_step = -1
         self._t_wall = time.perf_counter()
         self._warned = False
+        #: wall seconds in the monitors (rows, frames, shape series, checkpoints)
+        self.output_seconds = 0.0
 
     def wall(self) -> float:
         """Wall seconds of the time loop over the whole run (resumes and remeshes added)."""
         return self.state.wall + time.perf_counter() - self._t_wall
 
     def call(self, hook: str, *args) -> None:
-        """Each monitor's ``hook``, in order (a monitor may have only some of the hooks)."""
+        """Each monitor's ``hook``, in order (a monitor may have only some of the hooks); the
+        time they take is ``output_seconds``."""
+        tick = time.perf_counter()
         for m in self.monitors:
             fn = getattr(m, hook, None)
             if fn is not None:
                 fn(self, *args)
+        self.output_seconds += time.perf_counter() - tick
 
     def run(self) -> Outcome:
         """Run to the end; the monitors' ``finish`` always runs. Raises :class:`RunFailure`."""
@@ -123,7 +128,7 @@ class Integrator:
             at = (state.step, state.t)
             final = ev.end.reached(state)
             self.dt_trial = ev.end.clip(state, state.dt)
-            load = model.contact_load()
+            load = self.scheme.contact_load(model)
             dt, source = ctl.limit(model, self.scheme, load, at, self.dt_trial)
             solves = self.scheme.complete(model, dt, load, source, at)
             row = self.observe(dt)
@@ -180,15 +185,16 @@ class Integrator:
         if not model.finite():
             model.set_positions(x_prev)
             raise RunFailure(state.step + 1, state.t + dt, "non-finite node positions")
-        # with the limiter, the controller has already tested this very update (and the
-        # extrapolated scheme tests its own)
-        ninv = (0 if self.controller.adaptive or self.scheme.name != "euler"
+        # with the limiter, the controller has already tested this very update (and some
+        # schemes test their own)
+        ninv = (0 if self.controller.adaptive or self.scheme.checks_inversion
                 else model.inversion.count())
         if ninv:
             model.set_positions(x_prev)
             raise RunFailure(state.step + 1, state.t + dt,
                              f"{ninv} inverted element(s) after the update; try a smaller "
                              "time.dt or a finer mesh", mesh_failure=True)
+        self.scheme.accepted(model, dt, solves, x_prev)
         model.redistribute(x_prev, row["D"] * dt)
         state.step += 1
         # t^n = n dt exactly while the nominal step is taken (no round-off drift)
@@ -259,6 +265,7 @@ class Integrator:
         membrane on it, and step n again (its row and frame are written already)."""
         state = self.state
         self.model = remeshing.rebuild(self, snap)
+        self.scheme.reset()
         self.last_remesh_step = snap.state.step
         state.counters.remeshes += 1
         state.replay, state.resumes = True, state.resumes + 1

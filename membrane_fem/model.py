@@ -148,22 +148,23 @@ class Membrane:
         #: the total area the area-drift feedback returns to (set at the first solve)
         self.area0 = area0
 
-    def contact_load(self, hold: mcontact.ContactSet | None = None
+    def contact_load(self, hold: mcontact.ContactSet | None = None, stiffness: bool = True
                      ) -> tuple[np.ndarray, Any] | None:
         """Step 1: the contact force on the current shape as a load, and with
-        ``contact.implicit`` its stiffness (None without contact); with ``hold``, of that
-        subdivision and those pairs instead of detected afresh."""
+        ``contact.implicit`` its stiffness unless ``stiffness`` is False (None without
+        contact); with ``hold``, of that subdivision and those pairs instead of detected
+        afresh."""
         if self.contact is None:
             return None
         res = self.contact.evaluate(hold=hold)
         self.contact_result = res
-        stiffness = None
-        if self.contact_implicit:
+        matrix = None
+        if self.contact_implicit and stiffness:
             tick = time.perf_counter()
-            stiffness = self.contact.stiffness()
+            matrix = self.contact.stiffness()
             self.solver.timings["contact"] += time.perf_counter() - tick
         self.solver.timings["contact"] += res.seconds
-        return mcontact.load_vector(res.node_grad, self.solver.node_of_dof), stiffness
+        return mcontact.load_vector(res.node_grad, self.solver.node_of_dof), matrix
 
     def centroid(self) -> np.ndarray:
         vol = self.solver.scalar(self.solver.vol_form)
@@ -181,13 +182,14 @@ class Membrane:
         return self.comm.allreduce(float(speed.max(initial=0.0)), op=MPI.MAX)
 
     def solve(self, dt: float, load: Load, *, at: tuple[int, float],
-              source: float | None = None) -> float:
+              source: float | None = None, history: np.ndarray | None = None) -> float:
         """One Onsager solve on the current geometry with step ``dt`` (it enters the implicit
         bending term). The area-drift feedback source is that of a step ``dt`` from the current
         area unless ``source`` is given (the half-step solves of the extrapolated scheme keep
         the source of their full step, so the Euler and two-half-step shapes receive the same
         area correction and the error estimate does not see it). ``at``: the step and time, for
-        the message of a failed solve. Returns the source used."""
+        the message of a failed solve. ``history``: the solver's history velocity (the new
+        position is X + dt (v - history); the BDF2 scheme). Returns the source used."""
         if source is None:
             area = self.solver.scalar(self.solver.area_form)
             if self.area0 is None:
@@ -201,7 +203,7 @@ class Membrane:
         self.solver.area_source.value = source
         self.counters.solves += 1
         try:
-            self.solver.solve(*(load or ()))
+            self.solver.solve(*(load or (None, None)), history=history)
         except SolveError as e:
             raise RunFailure(*at, str(e)) from e
         return source

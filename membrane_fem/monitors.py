@@ -27,6 +27,7 @@ from membrane_fem import checkpoint
 from membrane_fem.budget import InstantBudget
 from membrane_fem.geometry import geometry_order
 from membrane_fem.output import RunOutput
+from membrane_fem.profiling import Profile
 from membrane_fem.shapes_vtk import ShapeSeries
 
 
@@ -152,6 +153,7 @@ class Checkpoints(Monitor):
         state = run.state.checkpoint(dt_trial=run.dt_trial, area0=run.model.area0,
                                      rows=self.writer.nrows, frames=self.writer.nframes,
                                      order=geometry_order(run.model.mesh), wall=run.wall())
+        state.update(run.scheme.checkpoint(run.model))
         checkpoint.write(self.folder, run.model.mesh, surface=surface, state=state)
 
 
@@ -225,5 +227,6 @@ def folder_monitors(comm, out: Path, scene: dict[str, Any], columns: list[str],
         monitors.append(InstantBudget(out, keep=writer.nframes))
     if scene["output.checkpoints"]:
         monitors.append(Checkpoints(out, writer))
-    monitors.append(Status(writer))
+    monitors += [Profile(comm, out, rows=writer.nrows if resume is not None else 0),
+                 Status(writer)]
     return monitors

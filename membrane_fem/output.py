@@ -34,7 +34,7 @@ class OutputError(RuntimeError):
 #: are never deleted.
 RUN_ENTRIES = ("scene.toml", "meta.json", "status.json", "timeseries.csv", "frames.csv",
                "frames", "shapes", "shapes.pvd", "checkpoint.npz", "checkpoint.pre_remesh.npz",
-               "plot.png", "power_budget.png", "pictures", "budget.csv")
+               "plot.png", "power_budget.png", "pictures", "budget.csv", "profile.csv")
 RUN_PATTERNS = ("*.tmp", "shapes*.bp", ".write_test")
 
 

@@ -109,7 +109,8 @@ def _record(folder: Path, result: RemeshResult, step: int, t: float) -> None:
     """The remeshed checkpoint in place of the step's one (kept as PRE_REMESH), and the
     remesh in ``meta.json`` (rank 0)."""
     with np.load(folder / checkpoint.NAME) as z:
-        data = {k: z[k] for k in z.files}
+        # the scheme's history is of the old nodes: the remeshed state starts afresh
+        data = {k: z[k] for k in z.files if not k.startswith(checkpoint.HISTORY)}
     shutil.copyfile(folder / checkpoint.NAME, folder / PRE_REMESH)
     data["x"], data["cells"] = result.x, result.cells
     data["remeshes"] = np.asarray(int(data.get("remeshes", 0)) + 1)

@@ -95,9 +95,11 @@ KEYS: dict[str, Key] = {
                        "at most half the accuracy guard's step, which it is below Gamma = 0.25)"),
     "time.t_end": Key(float, REQUIRED, _finite_pos, "a finite number > 0",
                       doc="end time (units t_c)"),
-    "time.scheme": Key(str, "euler", choices=("euler", "extrapolated"),
+    "time.scheme": Key(str, "euler", choices=("euler", "extrapolated", "bdf2"),
                        doc="euler: linearly implicit Euler (first order); extrapolated: two half "
-                           "steps and Richardson extrapolation (second order, 3 solves/step)"),
+                           "steps and Richardson extrapolation (second order, 3 solves/step); "
+                           "bdf2: variable-step BDF2 on the extrapolated shape (second order, "
+                           "1 solve/step)"),
     "time.dt_check": Key(bool, True,
                          doc="refuse a fixed step (no time.tolerance) longer than "
                              "DT_LIMIT / sigma_ref, sigma_ref the fastest linear rate "
@@ -301,9 +303,9 @@ def resolve(scene: dict[str, Any]) -> dict[str, Any]:
         raise SceneError(f"time.dt_min = {scene['time.dt_min']} exceeds time.dt = "
                          f"{scene['time.dt']}")
     _check_step(scene)
-    if scene["time.tolerance"] and scene["time.scheme"] != "extrapolated":
-        raise SceneError("time.tolerance needs time.scheme = \"extrapolated\" (its error "
-                         "estimate is the difference of the Euler and two-half-step shapes)")
+    if scene["time.tolerance"] and scene["time.scheme"] == "euler":
+        raise SceneError("time.tolerance needs time.scheme = \"bdf2\" or \"extrapolated\" "
+                         "(the Euler scheme has no error estimate)")
     if scene["time.stop_at_contact"] and not scene["contact.enabled"]:
         raise SceneError("time.stop_at_contact needs contact.enabled = true (first contact is "
                          "detected by the contact module's face flags)")

@@ -68,6 +68,7 @@ class Simulation:
         self.scheme = make_scheme(scene["time.scheme"], self.state.counters)
         self.controller = StepController(scene, self.state.counters)
         if resume is not None:
+            self.scheme.restore(self.model, resume)
             self.state.dt = self.controller.start_dt(self.state.dt)
             log.info("resuming at step %d, t = %.6g (resume %d)", self.state.step,
                      self.state.t, self.state.resumes)
@@ -94,13 +95,15 @@ class Simulation:
         """A step's solves by hand at the current shape (studies that step a run themselves):
         X^n's contact load, the solve within the move limit and the scheme's other solves.
         Returns the step length used and the record :meth:`advance` takes."""
-        load = self.model.contact_load()
+        load = self.scheme.contact_load(self.model)
         dt, source = self.controller.limit(self.model, self.scheme, load, (step, t), dt)
         return dt, self.scheme.complete(self.model, dt, load, source, (step, t))
 
     def advance(self, dt: float, solves: Solves, step: int, t: float) -> None:
         """X^{n+1} from :meth:`solve`'s record (no checks, no redistribution)."""
+        x_prev = self.model.positions()
         self.scheme.advance(self.model, dt, solves, (step, t))
+        self.scheme.accepted(self.model, dt, solves, x_prev)
 
     def run(self, out: str | Path | None = None, progress: bool = True, overwrite: bool = False,
             monitors: tuple[Monitor, ...] = (), events: tuple = ()) -> list[dict[str, float]]:

@@ -170,6 +170,10 @@ class MembraneSolver:
         self.p = fem.Constant(mesh, PETSc.ScalarType(fpr.pressure_jump(gamma)))
         self.load = fem.Function(self.V, name="load")  # nodal virtual-work vector (contact hook)
         self.has_load = False
+        #: the history velocity of :meth:`solve` (the BDF2 scheme's), and its form (compiled
+        #: on first use)
+        self.v_hist = fem.Function(self.V, name="history_velocity")
+        self._hist_form = self._hist_div_form = None
 
         dx = fg.measure(mesh, quadrature_degree)
         self.dx = dx
@@ -389,7 +393,8 @@ class MembraneSolver:
         return self.zblk
 
     def solve(self, load: np.ndarray | None = None,
-              stiffness: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
+              stiffness: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+              history: np.ndarray | None = None) -> None:
         """Solve for v^n, lambda^n, kappa^{n+1} on the current geometry.
 
         Args:
@@ -400,6 +405,9 @@ class MembraneSolver:
                 the rows of :meth:`node_rows` (duplicates and other ranks' entries add): the
                 load is then taken at X^n + dt v, F - dt H v (linearly implicit), i.e. dt H is
                 added to the velocity block.
+            history: Optional velocity v_hist (the array of a function of V): the new position
+                is then X + dt (v - v_hist), in the curvature row (:func:`forms.bending.
+                history_rhs`) and in the implicit load, F - dt H (v - v_hist).
         """
         tick = time.perf_counter()
         self.update_curvature()
@@ -425,6 +433,8 @@ class MembraneSolver:
         fpetsc.assemble_vector(self.b, self.L)
         _ghost_scatter(self.b)
         self.b.axpy(-1.0, bending)
+        if history is not None:
+            self._add_history(history)
         if load is not None:
             self.load.x.array[:] = np.asarray(load).ravel()
             fpetsc.assign([self.load, *self._zero_blocks], self.zblk)
@@ -454,6 +464,8 @@ class MembraneSolver:
             op = _SumOperator.make(self.Aaug, self._H, float(self.dt_c.value))
             if not self.lagged or self._factor_due:
                 op = _SumOperator.assembled(op)  # factorised now
+        if self._H is not None and history is not None:  # + dt H v_hist to the load
+            self._add_stiffness_history()
         tock = time.perf_counter()
         self.timings["assemble"] += tock - tick
         self._factor_and_solve(op)
@@ -473,6 +485,41 @@ class MembraneSolver:
             hrows = hv.getArray(readonly=True)[self.vel_rows[: 3 * own]]
             self.load.x.array[: 3 * own] -= float(self.dt_c.value) * hrows
             hv.destroy()
+
+    def history_divergence(self):
+        """The form int div_G v_hist (compiled on first use)."""
+        if self._hist_div_form is None:
+            self._hist_div_form = fem.form(ufl.div(self.v_hist) * self.dx)
+        return self._hist_div_form
+
+    def _add_history(self, history: np.ndarray) -> None:
+        """The curvature row's history term into ``b``."""
+        if self._hist_form is None:
+            k = ufl.TestFunction(self.K)
+            self._hist_form = fem.form(fb.history_rhs(self.v_hist, k, self.kappa_b, self.dx))
+        self.v_hist.x.array[:] = history
+        kf = fem.Function(self.K)
+        fem.assemble_vector(kf.x.array, self._hist_form)
+        kf.x.scatter_reverse(_la_add())
+        vec = self.b.duplicate()
+        fpetsc.assign([fem.Function(self.V), fem.Function(self.Q), kf], vec)
+        self.b.axpy(1.0, vec)
+        vec.destroy()
+
+    def _add_stiffness_history(self) -> None:
+        """dt H v_hist into the load (the right-hand side and the applied load of the row)."""
+        fpetsc.assign([self.v_hist, *self._zero_blocks], self.zblk)
+        nloc = self.zblk.getLocalSize()
+        xin = self._H.createVecRight()
+        xin.getArray()[:nloc] = self.zblk.getArray(readonly=True)
+        hv = self._H.createVecLeft()
+        self._H.mult(xin, hv)
+        dt = float(self.dt_c.value)
+        self.baug.axpy(dt, hv)
+        own = self.V.dofmap.index_map.size_local
+        self.load.x.array[: 3 * own] += dt * hv.getArray(readonly=True)[self.vel_rows[: 3 * own]]
+        xin.destroy()
+        hv.destroy()
 
     def _coo_matrix(self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> PETSc.Mat:
         """A matrix of the bordered system's layout from COO entries (any rank's rows)."""

@@ -105,14 +105,14 @@ def test_start_up_transient_below_dt_min_says_what_to_do(tmp_path):
     Gamma = 0.2 Fig. 1 run on 3230 vertices met this at the default dt_min)."""
     args = ["--set", "gamma=0.2", "--set", "mesh.vertices=412", "--set", "contact.cutoff=0",
             "--set", "time.dt=0.03", "--set", "time.t_end=0.03", "--set",
-            "initial.amplitude=0.01", "--no-progress"]
+            "initial.amplitude=0.01", "--set", "time.tolerance=0", "--no-progress"]
     out = tmp_path / "stall"
-    r = _cli("run", "collapse", "--out", str(out), *args, "--set", "time.dt_min=0.003")
+    r = _cli("run", "collapse_reference", "--out", str(out), *args, "--set", "time.dt_min=0.003")
     assert r.returncode == 3, r.stderr
     status = json.loads((out / "status.json").read_text())
     assert status["step"] == 0 and "lower time.dt_min" in status["cause"]
     ok = tmp_path / "ok"
-    r = _cli("run", "collapse", "--out", str(ok), *args, "--set", "time.dt_min=1e-5")
+    r = _cli("run", "collapse_reference", "--out", str(ok), *args, "--set", "time.dt_min=1e-5")
     assert r.returncode == 0, r.stderr
     rows = _rows(ok / "timeseries.csv")
     assert min(row["dt"] for row in rows) < 0.003 and rows[-1]["t"] == pytest.approx(0.03)
@@ -123,7 +123,7 @@ def test_error_control_below_dt_min_says_what_to_do(tmp_path):
     both remedies (the Gamma = 1 collapse on 3230 vertices at time.tolerance = 0.025 needs
     dt = 6e-8 at the start, below the default time.dt / 1000)."""
     out = tmp_path / "tight"
-    r = _cli("run", "collapse", "--out", str(out), "--set", "mesh.vertices=412",
+    r = _cli("run", "collapse_reference", "--out", str(out), "--set", "mesh.vertices=412",
              "--set", "contact.cutoff=0", "--set", "time.scheme=extrapolated",
              "--set", "time.tolerance=0.025", "--set", "time.dt_min=0.0011",
              "--set", "time.t_end=0.0012", "--no-progress")

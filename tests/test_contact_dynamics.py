@@ -21,7 +21,7 @@ def _frames(path):
 
 def _collapse(tmp_path_factory, name: str, args: list[str]):
     out = tmp_path_factory.mktemp("contact") / name
-    r = _cli("run", "collapse", "--out", str(out), *args)
+    r = _cli("run", "collapse_reference", "--out", str(out), *args)
     assert r.returncode == 0, r.stderr
     return out
 
@@ -50,7 +50,8 @@ def test_collapse_with_and_without_contact(tmp_path, contact_run):
     # the area-drift feedback holds the total area (3.7% drift without it, measured)
     assert max(abs(row["area_drift"]) for row in rows) < 3e-3
 
-    r = _cli("run", "collapse", "--out", str(off), *SMALL, "--set", "contact.enabled=false")
+    r = _cli("run", "collapse_reference", "--out", str(off), *SMALL,
+             "--set", "contact.enabled=false")
     assert r.returncode == 0, r.stderr
     assert max(f["self_intersections"] for f in _frames(off)) > 0
 
@@ -89,7 +90,7 @@ def test_paper_mesh_collapse_never_intersects(tmp_path):
     """The shipped collapse scene (Gamma = 1, 3230 vertices): through first contact into
     smoothing (E_b falling), no self-intersection at any written frame."""
     out = tmp_path / "collapse"
-    r = _cli("run", "collapse", "--out", str(out), "--no-progress")
+    r = _cli("run", "collapse_reference", "--out", str(out), "--no-progress")
     assert r.returncode == 0, r.stderr
     rows = _rows(out / "timeseries.csv")
     first = next(i for i, row in enumerate(rows) if row["contact_flagged"] > 0)
@@ -101,7 +102,8 @@ def test_stop_at_contact_ends_at_first_flag(tmp_path, contact_run):
     """time.stop_at_contact: the run is the contact run up to its first flagged row (t_b), which
     is its last row; the status says finished and why."""
     out = tmp_path / "tb"
-    r = _cli("run", "collapse", "--out", str(out), *SMALL, "--set", "time.stop_at_contact=true")
+    r = _cli("run", "collapse_reference", "--out", str(out), *SMALL,
+             "--set", "time.stop_at_contact=true")
     assert r.returncode == 0, r.stderr
     a = _rows(contact_run / "timeseries.csv")
     b = _rows(out / "timeseries.csv")
@@ -127,7 +129,7 @@ def test_lagged_with_contact_stiffness_matches_direct(tmp_path, implicit_run):
     """Implicit contact through first contact with lagged LU: the Krylov solves apply A + dt H
     as a sum (assembled only to be factorised) and follow the fresh-LU trajectory."""
     lag = tmp_path / "lag"
-    r = _cli("run", "collapse", "--out", str(lag), *SHORT_IMPLICIT,
+    r = _cli("run", "collapse_reference", "--out", str(lag), *SHORT_IMPLICIT,
              "--set", "solver.lagged_lu=true")
     assert r.returncode == 0, r.stderr
     ref, got = _rows(implicit_run / "timeseries.csv"), _rows(lag / "timeseries.csv")

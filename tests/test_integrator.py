@@ -56,7 +56,7 @@ def test_row_events():
     assert not StopAtContact(False).after_row(state, {"contact_flagged": 3})
     assert state.t_contact == 0.2  # first contact is kept whatever the stop
     assert StopAtContact(True).after_row(State(), {"contact_flagged": 1})
-    scene = sc.load("collapse", {"mesh.vertices": 412, "contact.cutoff": 0.0,
+    scene = sc.load("collapse_reference", {"mesh.vertices": 412, "contact.cutoff": 0.0,
                                  "time.stop_at_contact": True})
     ev = Events(scene, comm=None, state=State(), user=(StopWhen(lambda r: r["E_b"] > 20, "big"),))
     s = State()
@@ -105,7 +105,7 @@ def test_remeshing_needs_no_output_folder():
     """mesh.remesh_quality in memory: the run of tests/test_remesh.py without a folder."""
     import membrane_fem as mf
 
-    result = mf.run("collapse", {"mesh.vertices": 200, "contact.enabled": False,
+    result = mf.run("collapse_reference", {"mesh.vertices": 200, "contact.enabled": False,
                                  "mesh.remesh_quality": 0.6, "time.t_end": 0.01,
                                  "output.every": 5})
     sim = result.simulation

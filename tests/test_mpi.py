@@ -32,9 +32,9 @@ CONTROLLED = ["--set", "time.scheme=extrapolated", "--set", "time.tolerance=0.1"
 # With error control the steps lie on a geometric grid (Simulation.on_grid), so both runs take
 # the same steps and agree like the fixed-step runs
 @pytest.mark.parametrize("extra,nrows,rtol",
-                         [([], 9, 1e-8),
+                         [(["--set", "time.scheme=euler"], 9, 1e-8), ([], 9, 1e-8),
                           pytest.param(CONTROLLED, None, 1e-8, marks=pytest.mark.slow)],
-                         ids=["fixed", "error_controlled"])
+                         ids=["euler", "bdf2", "error_controlled"])
 def test_two_ranks_match_serial(tmp_path, extra, nrows, rtol):
     env = dict(os.environ, PYTHONWARNINGS="ignore")
     cmd = [sys.executable, "-m", "membrane_fem.cli", *ARGS, *extra]

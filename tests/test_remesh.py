@@ -93,7 +93,8 @@ def test_remesh_checkpoint_replaces_the_shape_and_keeps_the_state(tmp_path):
     assert len(rec) == 1 and rec[0]["step"] == 7 and rec[0]["quality_after"] > 0.85
 
 
-REMESH_RUN = ["run", "collapse", "--set", "mesh.vertices=200", "--set", "contact.enabled=false",
+REMESH_RUN = ["run", "collapse_reference", "--set", "mesh.vertices=200",
+              "--set", "contact.enabled=false",
               "--set", "mesh.remesh_quality=0.6", "--set", "time.t_end=0.01",
               "--set", "output.every=5", "--no-progress"]
 

@@ -82,7 +82,7 @@ def cases(tmp: Path):
         "--set", "bending.implicit=false", "--set", "time.dt=0.01", "--set", "time.t_end=2.0",
         "--no-progress")
     yield "a start-up transient below time.dt_min", (
-        "run", "collapse", "--out", str(tmp / "stall"), "--set", "gamma=0.2",
+        "run", "collapse_reference", "--out", str(tmp / "stall"), "--set", "gamma=0.2",
         "--set", "mesh.vertices=412", "--set", "contact.cutoff=0", "--set", "time.dt=0.03",
         "--set", "time.t_end=0.03", "--set", "initial.amplitude=0.01",
         "--set", "time.dt_min=0.003", "--no-progress")

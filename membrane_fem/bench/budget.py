@@ -43,7 +43,8 @@ def run(folder: Path, vertices: int, t_end: float, extra: list[str], *,
     if status.exists() and json.loads(status.read_text()).get("status") == "finished":
         return
     exe = Path(sys.executable).parent / "membrane-fem"
-    cmd = [str(exe), "run", "collapse", "--out", str(folder), "--overwrite", "--no-progress",
+    cmd = [str(exe), "run", "collapse_reference", "--out", str(folder), "--overwrite",
+           "--no-progress",
            "--set", f"mesh.vertices={vertices}", "--set", "contact.cutoff=0",
            "--set", "contact.implicit=true", "--set", "solver.lagged_lu=true",
            "--set", "time.scheme=extrapolated", "--set", f"time.t_end={t_end}",
@@ -175,7 +176,7 @@ def main(tolerances: list[float], vertices: int, t_end: float, fit: int, out: Pa
     tols = sorted(tolerances, reverse=True)
     entries = tolerance_runs(tols, out, vertices, t_end, extra)
     finest = entries[-fit:]
-    result = {"scene": "collapse", "gamma": 1.0, "vertices": vertices, "t_end": t_end,
+    result = {"scene": "collapse_reference", "gamma": 1.0, "vertices": vertices, "t_end": t_end,
               "extra": extra, "runs": entries}
     if len(finest) >= 2:
         p, c = np.polyfit(np.log([e["tolerance"] for e in finest]),

@@ -46,7 +46,7 @@ def measure(n: int, cutoff: float, repeat: int) -> dict:
     x, cells = sphere_arrays(n, 2)
     mesh = create_surface_mesh(MPI.COMM_SELF, x, cells, 2)
     edge = mean_edge_length(mesh)
-    scene = sc.load("collapse", {"contact.cutoff": cutoff, "mesh.vertices": n})
+    scene = sc.load("collapse_reference", {"contact.cutoff": cutoff, "mesh.vertices": n})
     params = contact_params(scene, edge)
     mesh.geometry.x[:] = folded_sphere(mesh.geometry.x, scene["contact.gap"])
     ct = TangentPointContact(mesh, params)

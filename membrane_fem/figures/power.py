@@ -17,11 +17,20 @@ whole run without contact), and always row 0, the initial shape's powers. The JS
 falls to the last row, e.g. a Gamma = 0 relaxation: all transient);
 ``closure_max_abs_residual_over_max_D`` is the same over every row.
 
+With ``budget.csv`` (``output.instant_budget``: the instantaneous Onsager problem solved at
+every frame, membrane_fem/budget.py) the panels show that problem's powers at the frames, the
+paper's identity, whose residual is the solver's round-off (the JSON's
+``instant_max_abs_residual_over_D`` per panel), and the row residual as a thin line. Each panel
+also gets the integral form over its rows (:func:`membrane_fem.analysis.budget_integral`): the
+free energy's change against the integrated dissipation, ``integral_unaccounted_fraction``, the
+time error of the trajectory over the interval.
+
 For the overview of any run (energies, powers, residual, dt) see ``membrane-fem plot RUN``.
 """
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -50,27 +59,42 @@ def main(run: Path, out: Path | None, json_path: Path | None) -> None:
     i0 = mplot.transient_end(ts, t_b=reg["t_b"])
     fig = Figure(figsize=(4.2 * len(spans), 3.6))
     axes = fig.subplots(1, len(spans), squeeze=False)[0]
-    zero = np.zeros_like(t)
-    curves = [("D", ts["D"], "C0"), (r"$\dot E_b$", ts["dE_b"], "C1"),
-              (r"$-\dot E_p$", -ts["dE_p"], "C2"), (r"$-\dot E_c$", -ts.get("dE_c", zero), "C3"),
-              ("residual", ts["residual"], "C4")]
+    inst = _instant(run)
+    src, tt = (inst, inst["t"]) if inst is not None else (ts, t)
+    curves = [("D", src["D"], "C0"), (r"$\dot E_b$", src["dE_b"], "C1"),
+              (r"$-\dot E_p$", -src["dE_p"], "C2"),
+              (r"$-\dot E_c$", -src.get("dE_c", np.zeros_like(tt)), "C3"),
+              ("residual", src["residual"], "C4")]
     buckling = [a for name, a, _ in spans if name == "buckling"]
     summary = {"run": str(run), "gamma": gamma, **reg,
                "t_start_buckling_panel": buckling[0] if buckling else None,
                "initial_transient_end": None if i0 is None else float(t[i0]), "panels": {}}
     for ax, (name, a, b) in zip(axes, spans, strict=True):
         sel = (t >= a) & (t <= b)
+        isel = (tt >= a) & (tt <= b)
         for label, y, color in curves:
-            ax.plot(t[sel], y[sel], color=color, lw=1.2, label=label)
+            ax.plot(tt[isel], y[isel], color=color, lw=1.2, label=label)
+        if inst is not None:
+            ax.plot(t[sel], ts["residual"][sel], color="C4", lw=0.5, alpha=0.6,
+                    label="row residual")
         ax.axhline(0.0, color="0.6", lw=0.6)
         ax.set_title(titles[name], fontsize=10)
         ax.set_xlabel(r"$t / t_c$")
         dmax = float(np.abs(ts["D"][sel]).max())
-        summary["panels"][name] = {
+        panel = {
             "t": [float(a), float(b)], "max_D": dmax,
             "max_abs_residual_over_max_D": float(np.abs(ts["residual"][sel]).max() / dmax),
             "median_abs_residual_over_D": float(np.median(np.abs(ts["residual"][sel])
                                                           / np.abs(ts["D"][sel])))}
+        if inst is not None and isel.any():
+            panel["instant_frames"] = int(isel.sum())
+            panel["instant_max_abs_residual_over_D"] = float(
+                np.abs(inst["residual"][isel] / inst["D"][isel]).max())
+        if sel.sum() >= 2:
+            integral = analysis.budget_integral(ts, float(a), float(b))
+            panel["integral_unaccounted_fraction"] = integral["unaccounted_fraction"]
+            panel["integral_int_D"] = integral["int_D"]
+        summary["panels"][name] = panel
     axes[0].set_ylabel(r"power / ($\kappa_b / t_c$)")
     axes[0].legend(fontsize=8)
     fig.tight_layout()
@@ -86,3 +110,14 @@ def main(run: Path, out: Path | None, json_path: Path | None) -> None:
         json_path.write_text(text + "\n")
     print(text)
 
+
+def _instant(run: Path) -> dict[str, np.ndarray] | None:
+    """``budget.csv`` of the run as columns (None if the run did not write it)."""
+    path = Path(run) / "budget.csv"
+    if not path.exists():
+        return None
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return None
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}

@@ -87,7 +87,7 @@ def run_sweep(preset: str, gammas: str, out: Path) -> None:
             "contact.implicit=true", "solver.lagged_lu=true",
             "time.scheme=extrapolated", f"time.tolerance={p['tolerance']}",
             "output.every=5", *p["extra"]]
-    if sweep.run("collapse", [float(g) for g in gammas.split(",")], out, t_end_scale=0.1,
+    if sweep.run("collapse_reference", [float(g) for g in gammas.split(",")], out, t_end_scale=0.1,
                  sets=sets):
         print("some runs failed; drawing the others", file=sys.stderr)
 

@@ -52,49 +52,60 @@ def new_run(scene: str, **sets: object) -> list[str]:
     return [*args, "--no-progress", "--out", "{out}"]
 
 
-GROWTH = {"mesh__vertices": 412, "time__dt": 0.001, "time__t_end": 0.02, "output__every": 5}
+#: The reference configuration each case states in full, whatever the shipped scenes set
+#: (they run bdf2 and, for the collapse, error control, implicit contact, lagged LU and mesh
+#: maintenance): first-order Euler steps at the scene's dt, fresh LU, explicit contact.
+REFERENCE = {"time__scheme": "euler", "time__tolerance": 0, "time__dt_min": 0}
+REFERENCE_COLLAPSE = {**REFERENCE, "contact__implicit": "false", "solver__lagged_lu": "false",
+                      "mesh__redistribute": "false", "mesh__redistribute_energy": 0,
+                      "mesh__remesh_quality": 0}
+GROWTH = {**REFERENCE, "mesh__vertices": 412, "time__dt": 0.001, "time__t_end": 0.02,
+          "output__every": 5}
 # Gamma = 1 collapse from white noise on 412 vertices: first contact (contact_flagged > 0) at
 # step 39 (t = 0.041), 10 rows in contact by t = 0.045, the step limiter shortening dt from
 # step 32 on; the automatic cutoff (0.15 is below this coarse mesh's gap)
-COLLAPSE = {"mesh__vertices": 412, "contact__cutoff": 0, "time__t_end": 0.045,
-            "output__every": 10}
+COLLAPSE = {**REFERENCE_COLLAPSE, "mesh__vertices": 412, "contact__cutoff": 0,
+            "time__t_end": 0.045, "output__every": 10}
 
 CASES: dict[str, dict] = {
     # Gamma = 0, one l = 2 mode decaying (mode_amplitude column), 10 steps
-    "relax": {"runs": [new_run("relax", mesh__vertices=412, time__t_end=0.02,
+    "relax": {"runs": [new_run("relax", **REFERENCE, mesh__vertices=412, time__t_end=0.02,
                                output__every=5)]},
     # Gamma = 0.5 buckling from white noise, 20 fixed steps
     "growth": {"runs": [new_run("growth", **GROWTH)]},
     # explicit tangent-point contact, active on the last rows
     "collapse_explicit": {"runs": [new_run("collapse", **COLLAPSE)], "expect": ["contact"]},
     # linearly implicit contact with lagged LU factorisations
-    "collapse_implicit": {"runs": [new_run("collapse", **COLLAPSE, contact__implicit="true",
-                                           solver__lagged_lu="true")],
+    "collapse_implicit": {"runs": [new_run("collapse", **{**COLLAPSE, "contact__implicit": "true",
+                                                          "solver__lagged_lu": "true"})],
                           "expect": ["contact"]},
     # the collapse's start under error control (eps = 0.05): 3 rejected steps (retried
     # shorter), dt varying on the controller's geometric grid (step_error column)
     "extrapolated_tol": {"runs": [new_run("collapse", **{**COLLAPSE, "time__t_end": 0.002,
-                                                         "output__every": 5},
-                                          time__scheme="extrapolated", time__tolerance=0.05)],
+                                                         "output__every": 5,
+                                                         "time__scheme": "extrapolated",
+                                                         "time__tolerance": 0.05})],
                          "expect": ["rejected", "dt_varies"]},
     # the growth run to t = 0.01, then extended by --resume to t = 0.02 (the growth case's end)
     "resume": {"runs": [new_run("growth", **{**GROWTH, "time__t_end": 0.01}),
                         ["run", "--resume", "{out}", "--set", "time.t_end=0.02",
                          "--no-progress"]]},
     # tests/test_remesh.py's REMESH_RUN: the 200-vertex gmsh sphere (q = 0.56) remeshed at step 0
-    "remesh": {"runs": [new_run("collapse", mesh__vertices=200, contact__enabled="false",
-                                mesh__remesh_quality=0.6, time__t_end=0.01, output__every=5)],
+    "remesh": {"runs": [new_run("collapse", **{**REFERENCE_COLLAPSE, "mesh__vertices": 200,
+                                               "contact__enabled": "false",
+                                               "mesh__remesh_quality": 0.6,
+                                               "time__t_end": 0.01, "output__every": 5})],
                "expect": ["remesh"]},
     # a remesh in the middle of a run, in contact: the collapse's quality falls below 0.52 at
     # step 51 (413 -> 386 vertices), the run resumes on the new mesh
-    "remesh_contact": {"runs": [new_run("collapse", **{**COLLAPSE, "time__t_end": 0.05},
-                                        mesh__remesh_quality=0.52)],
+    "remesh_contact": {"runs": [new_run("collapse", **{**COLLAPSE, "time__t_end": 0.05,
+                                                       "mesh__remesh_quality": 0.52})],
                        "expect": ["remesh", "contact"]},
     # tangential redistribution with the energy gate, and the power spectrum columns, on the
     # explicit-contact collapse
-    "redistribute": {"runs": [new_run("collapse", **COLLAPSE, mesh__redistribute="true",
-                                      mesh__redistribute_energy=0.01,
-                                      analysis__spectrum_lmax=4)],
+    "redistribute": {"runs": [new_run("collapse", **{**COLLAPSE, "mesh__redistribute": "true",
+                                                     "mesh__redistribute_energy": 0.01,
+                                                     "analysis__spectrum_lmax": 4})],
                      "expect": ["contact"]},
 }
 
