@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from membrane_fem import plot
+from membrane_fem import analysis, plot
 
 ROOT = Path(__file__).resolve().parents[1]
 REGIME_NAMES = ("buckling", "smoothing", "folding")
@@ -183,3 +183,29 @@ def test_fig_power_regimes_and_closure(tmp_path):
     summary = json.loads(js.read_text())
     assert list(summary["panels"])[:2] == ["buckling", "smoothing"]
     assert summary["t_start_buckling_panel"] == pytest.approx(summary["initial_transient_end"])
+
+
+def test_fig_power_draws_the_instantaneous_budget(tmp_path):
+    """With budget.csv, the panels get the instantaneous budget's residual per panel and the
+    integral form over the panel's rows (the change of F against int D dt)."""
+    folder = _run_folder(tmp_path / "collapse", gamma=1.0, contact_from=0.025)
+    t = np.linspace(0.0, 0.04, 8)
+    d = 10.0 * np.exp(t / 0.01)
+    with open(folder / "budget.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["frame", "step", "t", "D", "dE_b", "dE_p", "dE_c", "residual",
+                    "residual_over_D"])
+        for i, (ti, di) in enumerate(zip(t, d, strict=True)):
+            w.writerow([i, 5 * i, ti, di, -0.5 * di, -0.5 * di, 0.0, 3e-14 * di, 3e-14])
+    js = tmp_path / "p.json"
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "fig_power.py"), str(folder),
+                        "--out", str(tmp_path / "p.png"), "--json", str(js)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    panels = json.loads(js.read_text())["panels"]
+    smoothing = panels["smoothing"]
+    assert smoothing["instant_max_abs_residual_over_D"] == pytest.approx(3e-14)
+    ts = plot.read_run(folder)
+    a, b = smoothing["t"]
+    expect = analysis.budget_integral(ts, a, b)["unaccounted_fraction"]
+    assert smoothing["integral_unaccounted_fraction"] == pytest.approx(expect)

@@ -48,9 +48,9 @@ MPI_RTOL = 1e-8
 #: stiffness keeps the same pair terms on every partition, TangentPointContact.stiffness)
 MPI_CASES = ["growth", "collapse_explicit", "collapse_implicit"]
 #: the default suite reruns these pins (one of each kind: relaxation, implicit contact, error
-#: control with rejections, resume, remesh); the others, and the 2-rank and SIGTERM runs, are
-#: ``-m slow`` (the default suite's time budget)
-DEFAULT_CASES = ("relax", "collapse_implicit", "extrapolated_tol", "resume", "remesh")
+#: control with rejections, the shipped collapse's bdf2 through a resume, resume, remesh); the
+#: others, and the 2-rank and SIGTERM runs, are ``-m slow`` (the default suite's time budget)
+DEFAULT_CASES = ("relax", "collapse_implicit", "extrapolated_tol", "bdf2_tol", "resume", "remesh")
 #: time-series columns not compared (wall-clock or non-deterministic): none
 EXCLUDED_COLUMNS: tuple[str, ...] = ()
 #: integer columns: equal

@@ -86,6 +86,16 @@ CASES: dict[str, dict] = {
                                                          "time__scheme": "extrapolated",
                                                          "time__tolerance": 0.05})],
                          "expect": ["rejected", "dt_varies"]},
+    # the shipped collapse's scheme on 412 vertices: bdf2 with error control (eps = 0.05),
+    # implicit contact, redistribution with the energy gate; resumed half way, so that the
+    # scheme's history goes through checkpoint.npz. Fresh LU: lagged LU refactorises on
+    # measured times, which moves a trajectory by ~1e-11 from one run to the next
+    "bdf2_tol": {"runs": [new_run("collapse", mesh__vertices=412, contact__cutoff=0,
+                                  solver__lagged_lu="false", time__tolerance=0.05,
+                                  time__t_end=0.006, output__every=5),
+                          ["run", "--resume", "{out}", "--set", "time.t_end=0.012",
+                           "--no-progress"]],
+                 "expect": ["rejected", "dt_varies"]},
     # the growth run to t = 0.01, then extended by --resume to t = 0.02 (the growth case's end)
     "resume": {"runs": [new_run("growth", **{**GROWTH, "time__t_end": 0.01}),
                         ["run", "--resume", "{out}", "--set", "time.t_end=0.02",
