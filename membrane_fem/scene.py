@@ -116,10 +116,11 @@ KEYS: dict[str, Key] = {
                        doc="the run stops if the step limiter needs a shorter step"),
     "time.tolerance": Key(float, 0.0, lambda e: math.isfinite(e) and 0.0 <= e < 1.0,
                           "a number in [0, 1) (0: off)",
-                          doc="error-controlled steps (time.scheme = extrapolated): the free "
+                          doc="error-controlled steps (time.scheme = extrapolated: the free "
                               "energy of the Euler and two-half-step shapes may differ by at "
-                              "most this fraction of the energy the step changes "
-                              "(docs/formulation.md)"),
+                              "most this fraction of the energy the step changes; bdf2: the "
+                              "energy defect of the step's solve, as a fraction of the energy "
+                              "it dissipates; docs/formulation.md)"),
     "time.hold_contact": Key(bool, True,
                              doc="with time.tolerance: the second half step takes X^n's contact "
                                  "subdivision and pairs, so that the contact force is continuous "

@@ -131,7 +131,6 @@ class Extrapolated(Euler):
         subdivision and pairs, so that the force is continuous within the step
         (docs/formulation.md, "The second half step's force is held too").
         """
-        step, t = at
         x = model.mesh.geometry.x
         v = model.solver.v.x.array
         x0 = x.copy()
@@ -156,12 +155,7 @@ class Extrapolated(Euler):
         if model.inversion.count():
             x[:] = x_half
             self.counters.extrapolation_rejected += 1
-            ninv = model.inversion.count()
-            if ninv:
-                x[:] = x0
-                raise RunFailure(step + 1, t + dt, f"{ninv} inverted element(s) after the two "
-                                                   "half steps; try a smaller time.dt",
-                                 mesh_failure=True)
+            _refuse_inversions(model, x0, at, dt, "the two half steps")
         return error
 
 
@@ -315,18 +309,12 @@ class BDF2(Euler):
         if solves.start:
             return self.start.advance(model, dt, solves, at, tolerance=tolerance,
                                       hold_contact=hold_contact)
-        step, t = at
         s = model.solver
         x = model.mesh.geometry.x
         x_n = x.copy()
         s.v.x.array[:] = solves.v_euler
         s.move(dt)
-        ninv = model.inversion.count()
-        if ninv:
-            x[:] = x_n
-            raise RunFailure(step + 1, t + dt, f"{ninv} inverted element(s) after the bdf2 "
-                                               "update; try a smaller time.dt",
-                             mesh_failure=True)
+        _refuse_inversions(model, x_n, at, dt, "the bdf2 update")
         if not tolerance:
             return None
         h, p = self.history, self._pending
@@ -395,6 +383,17 @@ class BDF2(Euler):
         out = np.zeros(im.size_local + im.num_ghosts, dtype=np.int64)
         out[Q.dofmap.list.ravel()] = geometry_dofmap(model.mesh)[:, :3].ravel()
         return out
+
+
+def _refuse_inversions(model: Membrane, x_back: np.ndarray, at: tuple[int, float], dt: float,
+                       what: str) -> None:
+    """Stop the step (the nodes put back to ``x_back``) if the mesh has an inverted element."""
+    ninv = model.inversion.count()
+    if ninv:
+        model.mesh.geometry.x[:] = x_back
+        step, t = at
+        raise RunFailure(step + 1, t + dt, f"{ninv} inverted element(s) after {what}; try a "
+                                           "smaller time.dt", mesh_failure=True)
 
 
 def _energy_and_load(model: Membrane, held) -> tuple[float, np.ndarray | None]:
