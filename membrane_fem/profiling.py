@@ -2,9 +2,10 @@
 
 One line per row of ``timeseries.csv``, the run's totals up to that step: wall seconds of the
 time loop, solves, rejected steps, factorisations, Krylov iterations, and the seconds of each
-phase (assembly, factorisation, Krylov/back-substitution, contact, curvature, redistribution and
-output: the monitors' rows, frames, shape series and checkpoints). The totals run across
-resumes and remeshes; :func:`by_regime` splits them at t_b, t_s and t_f
+phase (assembly, factorisation, Krylov/back-substitution, contact, curvature, the error
+estimate's energies, redistribution and output: the monitors' rows, frames, shape series and
+checkpoints; the rest of the wall time is the rows' observables and the step's bookkeeping).
+The totals run across resumes and remeshes; :func:`by_regime` splits them at t_b, t_s and t_f
 (``./mf python scripts/profile_run.py RUN``).
 """
 
@@ -21,7 +22,8 @@ from membrane_fem import analysis
 
 NAME = "profile.csv"
 #: The solver's phases (``MembraneSolver.timings`` keys) and the integrator's output time.
-PHASES = ("assemble", "factor", "solve", "contact", "curvature", "redistribute", "output")
+PHASES = ("assemble", "factor", "solve", "contact", "curvature", "estimate", "redistribute",
+          "output")
 COUNTS = ("solves", "steps_rejected", "factorisations", "iterations")
 COLUMNS = ("step", "t", "wall", *COUNTS, *PHASES)
 
@@ -92,7 +94,8 @@ def read(folder: str | Path) -> dict[str, np.ndarray]:
     """``profile.csv`` of a run folder as columns."""
     with open(Path(folder) / NAME) as f:
         rows = list(csv.DictReader(f))
-    return {k: np.array([float(r[k]) for r in rows]) for k in COLUMNS}
+    # a column the writing version did not have reads as zeros
+    return {k: np.array([float(r.get(k) or 0.0) for r in rows]) for k in COLUMNS}
 
 
 def by_regime(profile: dict[str, np.ndarray], bounds: dict[str, float | None]
@@ -112,7 +115,9 @@ def by_regime(profile: dict[str, np.ndarray], bounds: dict[str, float | None]
         for k in ("wall", *COUNTS, *PHASES):
             entry[k] = float(profile[k][end] - profile[k][start])
         wall = entry["wall"]
-        entry["fractions"] = {k: entry[k] / wall if wall > 0 else 0.0 for k in PHASES}
+        entry["other"] = wall - sum(entry[k] for k in PHASES)  # observables, bookkeeping
+        entry["fractions"] = {k: entry[k] / wall if wall > 0 else 0.0
+                              for k in (*PHASES, "other")}
         out[name] = entry
         start, t0 = end, float(t[end])
         if t1 is None:

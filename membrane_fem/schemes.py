@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 
 import numpy as np
 from mpi4py import MPI
@@ -150,7 +151,11 @@ class Extrapolated(Euler):
         model.solve(0.5 * dt, model.contact_load(hold=hold), at=at, source=solves.source)
         model.solver.move(0.5 * dt)
         x_half = x.copy()
-        error = model.energy_error(f0, x_euler, x_half, tolerance, held) if tolerance else None
+        error = None
+        if tolerance:
+            tick = time.perf_counter()
+            error = model.energy_error(f0, x_euler, x_half, tolerance, held)
+            model.solver.timings["estimate"] += time.perf_counter() - tick
         x[:] = 2.0 * x_half - x_euler
         if model.inversion.count():
             x[:] = x_half
@@ -317,6 +322,16 @@ class BDF2(Euler):
         _refuse_inversions(model, x_n, at, dt, "the bdf2 update")
         if not tolerance:
             return None
+        tick = time.perf_counter()
+        try:
+            return self._estimate(model, dt, x_n, tolerance)
+        finally:
+            s.timings["estimate"] += time.perf_counter() - tick
+
+    def _estimate(self, model: Membrane, dt: float, x_n: np.ndarray, tolerance: float) -> float:
+        """The energy defect of the step (the mesh holds X^{n+1}, and holds it again after)."""
+        s = model.solver
+        x = model.mesh.geometry.x
         h, p = self.history, self._pending
         x_c = x.copy()
         beta = self.beta(dt, h.dt)

@@ -25,13 +25,14 @@ def main() -> int:
     args = ap.parse_args()
     rep = report(args.run)
     print(f"t_b = {rep['t_b']}, t_s = {rep['t_s']}, t_f = {rep['t_f']} ({rep['status']})")
-    head = ["regime", "t0", "t1", "steps", "rejected", "solves", "factor.", "wall s", *PHASES]
+    head = ["regime", "t0", "t1", "steps", "rejected", "solves", "factor.", "wall s", *PHASES,
+            "other"]
     print(" | ".join(head))
     for name, e in {**rep["regimes"], "whole": rep["whole"]}.items():
         cells = [name, f"{e['t0']:.4g}", f"{e['t1']:.4g}", str(e["steps"]),
                  str(int(e["steps_rejected"])), str(int(e["solves"])),
                  str(int(e["factorisations"])), f"{e['wall']:.0f}",
-                 *(f"{e[k]:.0f}" for k in PHASES)]
+                 *(f"{e[k]:.0f}" for k in (*PHASES, "other"))]
         print(" | ".join(cells))
     if args.json is not None:
         data = json.loads(args.json.read_text()) if args.json.exists() else {}
