@@ -42,12 +42,16 @@ class Profile:
         self._file = None
         if comm.rank != 0:
             return
-        lines = self.path.read_text().splitlines() if rows and self.path.exists() else []
-        lines = lines[: 1 + rows] if lines else [",".join(COLUMNS)]
-        if len(lines) > 1:  # a resume: the totals so far, from the checkpoint's last row
-            last = dict(zip(lines[0].split(","), lines[-1].split(","), strict=True))
-            self.totals = {k: float(last[k]) for k in self.totals}
-        self.path.write_text("".join(line + "\n" for line in lines))
+        kept: list[dict[str, str]] = []
+        if rows and self.path.exists():  # a resume: the rows up to the checkpoint's
+            with open(self.path) as f:
+                kept = list(csv.DictReader(f))[:rows]
+        if kept:  # the totals so far (a column an older version did not write: 0)
+            self.totals = {k: float(kept[-1].get(k) or 0.0) for k in self.totals}
+        with open(self.path, "w", newline="") as f:
+            w = csv.writer(f, lineterminator="\n")
+            w.writerow(COLUMNS)
+            w.writerows([[r.get(k) or "0.0" for k in COLUMNS] for r in kept])
         self._file = open(self.path, "a", newline="")
         self._writer = csv.writer(self._file, lineterminator="\n")
 

@@ -271,13 +271,15 @@ class BDF2(Euler):
         """The uniform div_G v source of the solve on X* (``dt_c`` = beta dt): the area of
         X^{n+1} = X* + dt_c (v - w) is, to first order, A* + dt_c (s A* - int div_G w), so
 
-            s A* = int div_G w - (A* - A^n) / dt_c + b (A_0 - A^n) / time.dt
+            s A* = int div_G w - (A* - A^n) / dt_c + b (A_0 - A^n) / max(dt_c, time.dt)
 
         keeps the area of X^n, the extrapolation's own change compensated (both terms are
         O(dt)), and returns the drift A_0 - A^n at the feedback rate b =
-        ``incompressibility.area_feedback`` per nominal step (not per step: a feedback per
-        step would move the shape by the whole drift however short the step, a displacement
-        the error estimate cannot tell from the flow's)."""
+        ``incompressibility.area_feedback`` per nominal step, or per step if the step is
+        longer (per step always, a short step would move the shape by the whole drift, a
+        displacement the error estimate cannot tell from the flow's; per nominal step always,
+        a step 13 times longer than time.dt overshot a drift of 5e-4 to -4e-3 on the 412-vertex
+        collapse at t = 0.17)."""
         s = model.solver
         area_star = model.area()
         s.v_hist.x.array[:] = w
@@ -286,7 +288,7 @@ class BDF2(Euler):
         if abs(area_n / model.area0 - 1.0) <= AREA_FEEDBACK_DEADBAND:
             b = 0.0
         return (div_w - (area_star - area_n) / dt_c
-                + b * (model.area0 - area_n) / model.scene["time.dt"]) / area_star
+                + b * (model.area0 - area_n) / max(dt_c, model.scene["time.dt"])) / area_star
 
     def complete(self, model: Membrane, dt: float, load: Load, source: float,
                  at: tuple[int, float]) -> Solves:
@@ -346,11 +348,11 @@ class BDF2(Euler):
             step = beta * dt * p.v_new[:own]
             local = 0.5 * float(np.dot(load_hat[:own] + load_c[:own], step))
             change -= model.comm.allreduce(local, op=MPI.SUM)
-        work = beta * dt * abs(p.power)  # the energy the solve dissipates over beta dt
+        work = beta * dt * p.power  # the energy the solve dissipates over beta dt
         noise = ENERGY_ROUNDOFF * max(abs(f_hat), abs(f_c), 1.0)
-        if tolerance * work <= noise:
+        if tolerance * abs(work) <= noise:
             return math.nan  # unresolved, as for model.energy_error
-        return abs(change + work) / work
+        return abs(change + work) / abs(work)
 
     def accepted(self, model: Membrane, dt: float, solves: Solves, x_prev: np.ndarray) -> None:
         s = model.solver

@@ -44,3 +44,18 @@ def test_regimes_add_up_to_the_whole():
     assert [e["steps"] for e in split.values()] == [3, 4, 3]
     assert sum(e["solves"] for e in split.values()) == prof["solves"][-1]
     assert split["smoothing"]["t0"] == t[3] and split["folding"]["t1"] == 1.0
+
+
+def test_resume_reads_a_profile_with_fewer_columns(tmp_path):
+    """A run folder whose profile.csv lacks a phase (written by an earlier version) resumes:
+    the kept rows get 0 there, the totals come from the checkpoint's row."""
+    from mpi4py import MPI
+
+    old = [c for c in profiling.COLUMNS if c != "estimate"]
+    lines = [",".join(old)] + [",".join(str(float(i + 1)) for _ in old) for i in range(3)]
+    (tmp_path / profiling.NAME).write_text("\n".join(lines) + "\n")
+    prof = profiling.Profile(MPI.COMM_WORLD, tmp_path, rows=2)
+    prof.finish(None, None)
+    back = profiling.read(tmp_path)
+    assert len(back["t"]) == 2 and np.all(back["estimate"] == 0.0)
+    assert prof.totals["factor"] == 2.0 and prof.totals["estimate"] == 0.0
