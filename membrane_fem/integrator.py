@@ -138,6 +138,7 @@ class Integrator:
                 trial = ctl.trial(model, self.scheme, solves, at, dt)
                 if trial.x_next is None:  # rejected: the same step again, shorter
                     state.dt = ctl.retry(dt, trial.error, at)
+                    self.scheme.rejected()
                     continue
                 row["step_error"] = trial.error
             self.call("row", row)

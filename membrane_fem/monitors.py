@@ -213,6 +213,7 @@ class Status(Monitor):
                      stopped_at_contact=state.stopped == "stopped_at_contact",
                      stopped_at_neck=state.stopped == "stopped_at_neck",
                      stopped=state.stopped, remeshes=c.remeshes,
+                     scheme_restarts=c.scheme_restarts,
                      timings=dict(run.model.solver.timings),
                      linear_solver=dict(run.model.solver.stats))
         w.close()

@@ -65,6 +65,9 @@ class Euler:
     def accepted(self, model: Membrane, dt: float, solves: Solves, x_prev: np.ndarray) -> None:
         """Step n was taken (``x_prev``: X^n's nodes; the mesh holds X^{n+1})."""
 
+    def rejected(self) -> None:
+        """The error control rejected the step (it is tried again, shorter)."""
+
     def reset(self) -> None:
         """Forget the history (a new mesh)."""
 
@@ -216,16 +219,34 @@ class BDF2(Euler):
     name = "bdf2"
     solves_per_step = 1
     checks_inversion = True
+    #: consecutive rejections of one step after which it is retaken as a start step
+    RESTART_AFTER = 2
 
     def __init__(self, counters: Counters) -> None:
         self.counters = counters
         self.start = Extrapolated(counters)
         self.history: History | None = None
         self._pending: _Pending | None = None
+        self._rejections = 0
+
+    def rejected(self) -> None:
+        """After :data:`RESTART_AFTER` rejections of one step, retake it as a start step.
+
+        The defect estimate counts the energy a stiff mode loses within a step: when X^n holds
+        mesh-scale content (the noise at t = 0, a kink after a contact switch or a
+        redistribution pass), it stays O(1) until sigma_max dt < 1, and the controller would
+        follow that relaxation down to dt_min (the 3230-vertex collapse at t = 0.946: dt from
+        0.025 to below 1e-8). The extrapolated step's estimate compares two solutions that
+        both damp such a mode, and does not."""
+        self._rejections += 1
+        if self._rejections >= self.RESTART_AFTER and self.history is not None:
+            self.reset()
+            self.counters.scheme_restarts += 1
 
     def reset(self) -> None:
         self.history = None
         self._pending = None
+        self._rejections = 0
 
     @staticmethod
     def beta(dt: float, dt_prev: float) -> float:
@@ -364,6 +385,7 @@ class BDF2(Euler):
             self.history = History(solves.v_euler.copy(), solves.v_new.copy(),
                                    solves.lam_new.copy(), dt)
         self._pending = None
+        self._rejections = 0
 
     def checkpoint(self, model: Membrane) -> dict[str, np.ndarray]:
         h = self.history

@@ -36,6 +36,7 @@ class Counters:
     redistribution_undone: int = 0  # passes undone by the energy gate
     max_intersections: int = 0  # the largest self-intersection count of a frame
     remeshes: int = 0
+    scheme_restarts: int = 0  # bdf2 steps retaken as start steps after repeated rejections
 
 
 @dataclasses.dataclass
@@ -79,7 +80,8 @@ class State:
                 "steps_rejected": c.steps_rejected, "steps_unresolved": c.steps_unresolved,
                 "extrapolation_rejected": c.extrapolation_rejected,
                 "redistribution_rejected": c.redistribution_rejected,
-                "redistribution_undone": c.redistribution_undone}
+                "redistribution_undone": c.redistribution_undone,
+                "scheme_restarts": c.scheme_restarts}
 
     @classmethod
     def from_checkpoint(cls, ck: dict[str, Any]) -> State:
