@@ -122,3 +122,24 @@ def test_bdf2_error_control_takes_fewer_solves_than_extrapolated():
     (s_b, _, e_b), (s_e, _, e_e) = counts["bdf2"], counts["extrapolated"]
     assert s_b < 0.5 * s_e, counts
     assert e_b == pytest.approx(e_e, rel=1e-3), counts
+
+
+def test_bdf2_step_rejected_twice_restarts():
+    """Two rejections of one step drop the history (the step is retaken as a start step,
+    counted); one rejection, or rejections of different steps, do not."""
+    from membrane_fem.schemes import BDF2, History
+    from membrane_fem.state import Counters
+
+    counters = Counters()
+    scheme = BDF2(counters)
+    h = History(np.zeros(3), np.zeros(3), np.zeros(1), 1e-3)
+    scheme.history = h
+    scheme.rejected()
+    assert scheme.history is h and counters.scheme_restarts == 0
+    scheme.rejected()
+    assert scheme.history is None and counters.scheme_restarts == 1
+    scheme.history = h
+    scheme.rejected()
+    scheme._rejections = 0  # what accepted() does
+    scheme.rejected()
+    assert scheme.history is h and counters.scheme_restarts == 1
