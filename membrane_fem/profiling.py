@@ -46,7 +46,7 @@ class Profile:
         if rows and self.path.exists():  # a resume: the rows up to the checkpoint's
             with open(self.path) as f:
                 kept = list(csv.DictReader(f))[:rows]
-        if kept:  # the totals so far (a column an older version did not write: 0)
+        if kept:  # the totals so far (a column the file lacks: 0)
             self.totals = {k: float(kept[-1].get(k) or 0.0) for k in self.totals}
         with open(self.path, "w", newline="") as f:
             w = csv.writer(f, lineterminator="\n")
@@ -98,7 +98,7 @@ def read(folder: str | Path) -> dict[str, np.ndarray]:
     """``profile.csv`` of a run folder as columns."""
     with open(Path(folder) / NAME) as f:
         rows = list(csv.DictReader(f))
-    # a column the writing version did not have reads as zeros
+    # a column the file lacks reads as zeros
     return {k: np.array([float(r.get(k) or 0.0) for r in rows]) for k in COLUMNS}
 
 

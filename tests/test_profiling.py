@@ -47,8 +47,8 @@ def test_regimes_add_up_to_the_whole():
 
 
 def test_resume_reads_a_profile_with_fewer_columns(tmp_path):
-    """A run folder whose profile.csv lacks a phase (written by an earlier version) resumes:
-    the kept rows get 0 there, the totals come from the checkpoint's row."""
+    """A run folder whose profile.csv lacks a phase column resumes: the kept rows get 0
+    there, the totals come from the checkpoint's row."""
     from mpi4py import MPI
 
     old = [c for c in profiling.COLUMNS if c != "estimate"]

@@ -72,8 +72,9 @@ def main(run: Path, out: Path | None, json_path: Path | None) -> None:
     for ax, (name, a, b) in zip(axes, spans, strict=True):
         sel = (t >= a) & (t <= b)
         isel = (tt >= a) & (tt <= b)
-        for label, y, color in curves:
-            ax.plot(tt[isel], y[isel], color=color, lw=1.2, label=label)
+        for label, y, color in curves:  # the frames of budget.csv marked
+            ax.plot(tt[isel], y[isel], color=color, lw=1.2, label=label,
+                    marker="o" if inst is not None else None, ms=2.5)
         if inst is not None:
             ax.plot(t[sel], ts["residual"][sel], color="C4", lw=0.5, alpha=0.6,
                     label="row residual")
