@@ -200,19 +200,19 @@ class BDF2(Euler):
     (1 + 2 omega), the step solves the Onsager problem on X* = X^n + dt w^n (the linear
     extrapolation of the last two shapes to t^{n+1}) with the implicit bending and contact
     terms taken at X^{n+1} = X* + beta dt (v - w^n), and moves there: the variable-step
-    BDF2 formula (docs/formulation.md, "BDF2"). Its row at step n shows X^n with the velocity
-    v^n of the solve that produced it, the BDF2 velocity at t^n, so the row's power budget
-    closes to O(dt^2). The error estimate is the energy defect of the step's linearly implicit
-    solve: the solve takes X^ = X* - beta dt w^n to X^{n+1} = X^ + beta dt v and dissipates
-    W = beta dt (D - int lambda div_G v) on the way, so |Delta E + W| / W is the relative
-    error of its energy change, O(dt) like the extrapolated scheme's estimate of its Euler
-    step, and computed from two shapes without another solve. Delta E is the change of
-    E_b + E_p from X^ to X^{n+1} plus the work against the contact force by the trapezoidal
-    rule (that force is the frozen-geometry gradient of E_c, not its exact derivative, so
-    E_c's own change would leave an O(1) defect in contact), both with the subdivision and
-    pairs of X*. Unlike Milne's
-    device (the difference from the quadratic through X^{n-1}, X^n with slope v^n) it vanishes
-    as dt -> 0 whatever the earlier steps were (docs/formulation.md, "Error estimate"). The first
+    BDF2 formula (docs/formulation.md, "Second order in one solve"). Its row at step n shows
+    X^n with the velocity v^n of the solve that produced it, the BDF2 velocity at t^n, so the
+    row's power budget closes to O(dt^2). The error estimate is the energy defect of the
+    step's linearly implicit solve: the solve takes X^ = X* - beta dt w^n to X^{n+1} = X^ +
+    beta dt v and dissipates W = beta dt (D - int lambda div_G v) on the way, so
+    |Delta E + W| / |W| is the relative error of its energy change, O(dt) like the
+    extrapolated scheme's estimate of its Euler step, and computed from two shapes without
+    another solve. Delta E is the change of E_b + E_p from X^ to X^{n+1} plus the work against
+    the contact force by the trapezoidal rule (that force is the frozen-geometry gradient of
+    E_c, not its exact derivative, so E_c's own change would leave an O(1) defect in contact),
+    both with the subdivision and pairs of X*. Unlike Milne's device (the difference from the
+    quadratic through X^{n-1}, X^n with slope v^n) it vanishes as dt -> 0 whatever the earlier
+    steps were, once sigma_max dt < 1 (:meth:`rejected`). The first
     step, and the first after a remesh, is an extrapolated step (three solves).
     """
 
