@@ -493,18 +493,21 @@ class MembraneSolver:
         return self._hist_div_form
 
     def _add_history(self, history: np.ndarray) -> None:
-        """The curvature row's history term into ``b``."""
+        """The curvature row's history term into ``b`` (its form and work vectors made on
+        first use, then reused every solve)."""
         if self._hist_form is None:
             k = ufl.TestFunction(self.K)
             self._hist_form = fem.form(fb.history_rhs(self.v_hist, k, self.kappa_b, self.dx))
+            self._hist_blocks = [fem.Function(self.V), fem.Function(self.Q),
+                                 fem.Function(self.K)]
+            self._hist_vec = self.b.duplicate()
         self.v_hist.x.array[:] = history
-        kf = fem.Function(self.K)
+        kf = self._hist_blocks[2]
+        kf.x.array[:] = 0.0
         fem.assemble_vector(kf.x.array, self._hist_form)
         kf.x.scatter_reverse(_la_add())
-        vec = self.b.duplicate()
-        fpetsc.assign([fem.Function(self.V), fem.Function(self.Q), kf], vec)
-        self.b.axpy(1.0, vec)
-        vec.destroy()
+        fpetsc.assign(self._hist_blocks, self._hist_vec)
+        self.b.axpy(1.0, self._hist_vec)
 
     def _add_stiffness_history(self) -> None:
         """dt H v_hist into the load (the right-hand side and the applied load of the row)."""
