@@ -36,7 +36,7 @@ def build_mesh(comm: MPI.Comm, scene: dict[str, Any]):
     err = None
     order = scene["mesh.order"]
     if not scene["mesh.file"] and scene["mesh.vertices"] >= LARGE_MESH:
-        announce_large_mesh(comm, scene["mesh.vertices"], scene["solver.lagged_lu"])
+        announce_large_mesh(comm, scene["mesh.vertices"], scene["solver.linear"])
     if comm.rank == 0:
         try:
             if scene["mesh.file"]:
@@ -77,13 +77,17 @@ def step_cost(vertices: int) -> tuple[float, float]:
     return seconds, gib
 
 
-def announce_large_mesh(comm: MPI.Comm, vertices: int, lagged: bool) -> None:
+def announce_large_mesh(comm: MPI.Comm, vertices: int, linear: str) -> None:
     """Log a large mesh's size and estimated cost per step, and warn if it may not fit."""
     seconds, gib = step_cost(vertices)
+    notes = {"lagged": " (solver.linear = lagged: the factorisation is reused, most steps cost a "
+                       "few solves)",
+             "iterative": " (solver.linear = iterative factorises nothing; its cost: "
+                          "docs/performance.md, \"Linear solvers\")"}
     log.info("meshing a sphere of %d vertices; estimated per step on one rank with a fresh "
-             "LU: %.0f s and %.1f GiB%s", vertices, seconds, gib,
-             " (solver.lagged_lu: the factorisation is reused, most steps cost a few solves)"
-             if lagged else "")
+             "LU: %.0f s and %.1f GiB%s", vertices, seconds, gib, notes.get(linear, ""))
+    if linear == "iterative":
+        return
     try:
         total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
     except (ValueError, OSError, AttributeError):

@@ -92,7 +92,7 @@ class Membrane:
             curvature_degree=scene["bending.curvature_degree"],
             implicit=scene["bending.implicit"],
             quadrature_degree=scene["solver.quadrature_degree"],
-            lagged=scene["solver.lagged_lu"],
+            linear=scene["solver.linear"],
             refactor_iterations=scene["solver.refactor_iterations"],
             assembly=scene["solver.assembly"])
         self.inversion = InversionCheck(self.mesh)

@@ -179,15 +179,26 @@ KEYS: dict[str, Key] = {
     "solver.quadrature_degree": Key(int, 0, lambda n: 0 <= n <= 20, "in [0, 20] (0: automatic)",
                                     doc="one quadrature degree for every form (0: 4, as "
                                         "accurate as 6: docs/formulation.md)"),
-    "solver.lagged_lu": Key(bool, False, doc="reuse an earlier step's LU factorisation as the "
-                                             "preconditioner of GMRES (refactor on demand)"),
+    "solver.linear": Key(str, "lu", choices=("lu", "lagged", "iterative"),
+                         doc="lu: a fresh MUMPS factorisation every solve; lagged: GMRES "
+                             "preconditioned by an earlier step's LU (refactor on demand); "
+                             "iterative: FGMRES with the fieldsplit/GAMG block preconditioner"),
     "solver.refactor_iterations": Key(int, 8, lambda n: 1 <= n <= 50, "an integer in [1, 50]",
-                                      doc="with solver.lagged_lu: refactorise after a solve "
+                                      doc="with solver.linear = lagged: refactorise after a solve "
                                           "that took more GMRES iterations than this"),
     "solver.assembly": Key(str, "native", choices=("native", "petsc"),
                            doc="native: blocks into dolfinx CSR, re-assembled only when the "
                                "geometry or dt changed; petsc: dolfinx's blocked PETSc "
                                "assembly every solve (the reference)"),
+}
+
+
+#: Keys of older scene files, and what to write instead (given the value the file sets).
+REPLACED = {
+    "solver.lagged_lu": lambda v: (
+        "the linear solver is chosen by solver.linear: write solver.linear = "
+        + ('"lagged"' if str(v).lower() in ("true", "1") else '"lu"')
+        + ' (or "iterative"; docs/scene_keys.md)'),
 }
 
 
@@ -271,6 +282,8 @@ def load(source: str | Path | dict, overrides: dict[str, Any] | None = None) -> 
             raise SceneError(f"{path}: not valid TOML: {e}") from e
     flat = flatten(raw)
     flat.update(overrides or {})
+    for key in sorted(set(flat) & set(REPLACED)):
+        raise SceneError(f"{key} = {flat[key]!r} is not a scene key; {REPLACED[key](flat[key])}")
     unknown = sorted(set(flat) - set(KEYS))
     if unknown:
         raise SceneError(f"unknown scene key(s): {', '.join(unknown)}; valid keys: "

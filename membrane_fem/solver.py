@@ -42,6 +42,7 @@ import forms.geometry as fg
 import forms.incompressibility as fi
 import forms.pressure as fpr
 from membrane_fem.assembly import BlockAssembler
+from membrane_fem.blockpc import BlockPreconditioner
 from membrane_fem.geometry import geometry_order, node_of_dof
 
 STOKES_PREFIX = "mf_stokes_"
@@ -54,6 +55,8 @@ class SolveError(RuntimeError):
     """A linear solve that did not converge or produced non-finite values."""
 
 
+#: The values of ``solver.linear``.
+LINEAR_SOLVERS = ("lu", "lagged", "iterative")
 LU_DEFAULTS = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
 #: Lagged factorisation: GMRES preconditioned by the LU of an earlier step's matrix. The
 #: relative tolerance keeps the trajectory within ~1e-9 of fresh LU every step (measured).
@@ -123,9 +126,11 @@ class MembraneSolver:
         quadrature_degree: One quadrature degree for all forms.
         kappa_b: Bending modulus (1 in the code's units).
         mu: Surface viscosity (1 in the code's units).
-        lagged: Reuse the LU factorisation of an earlier step as the preconditioner of a GMRES
-            solve, refactorising when the iteration count exceeds ``refactor_iterations`` (or a
-            solve fails to converge). False: fresh LU every step (direct solve).
+        linear: ``"lu"``: a fresh MUMPS LU every solve (direct); ``"lagged"``: the LU of an
+            earlier step's matrix preconditions GMRES, refactorised when the iteration count
+            exceeds ``refactor_iterations`` (or a solve fails to converge); ``"iterative"``:
+            FGMRES with the block preconditioner of :mod:`membrane_fem.blockpc`, rebuilt when
+            the iterations exceed 1.5 times those of the first solve after its build.
         refactor_iterations: GMRES iterations above which the next step refactorises (once the
             Krylov time spent since the last factorisation exceeds half of its cost).
         assembly: ``"native"``: the matrix blocks are assembled into dolfinx CSR matrices and
@@ -136,14 +141,19 @@ class MembraneSolver:
 
     def __init__(self, mesh, *, gamma: float, dt: float, curvature_degree: int = 2,
                  implicit: bool = True, quadrature_degree: int = 4, kappa_b: float = 1.0,
-                 mu: float = 1.0, lagged: bool = False, refactor_iterations: int = 8,
+                 mu: float = 1.0, linear: str = "lu", refactor_iterations: int = 8,
                  assembly: str = "native") -> None:
         self.mesh = mesh
         self.comm = mesh.comm
         self.gamma = float(gamma)
         self.kappa_b = float(kappa_b)
         self.mu = float(mu)
-        self.lagged = bool(lagged)
+        if linear not in LINEAR_SOLVERS:
+            raise ValueError(f"linear must be one of {', '.join(LINEAR_SOLVERS)}, not {linear!r}")
+        self.linear = linear
+        #: whether a factorisation (or preconditioner) is kept across solves
+        self.lagged = linear != "lu"
+        self._base_iterations = 0  # the first solve's iterations after a preconditioner build
         self.refactor_iterations = int(refactor_iterations)
         self._factor_due = True
         self._factor_seconds = self._krylov_seconds = 0.0
@@ -319,8 +329,13 @@ class MembraneSolver:
         self.Aaug.setPreallocationCOO(np.concatenate(coo_r), np.concatenate(coo_c))
         self._coo_values = np.zeros(sum(len(r) for r in coo_r), dtype=PETSc.ScalarType)
         self.xaug, self.baug = self.Aaug.createVecs()
-        self.ksp = _ksp(comm, self.Aaug, STOKES_PREFIX,
-                        LAGGED_DEFAULTS if self.lagged else LU_DEFAULTS)
+        self._block = None
+        if self.linear == "iterative":
+            self._block = BlockPreconditioner(self, STOKES_PREFIX)
+            self.ksp = PETSc.KSP().create(comm)  # made with its preconditioner by _factor
+        else:
+            self.ksp = _ksp(comm, self.Aaug, STOKES_PREFIX,
+                            LAGGED_DEFAULTS if self.lagged else LU_DEFAULTS)
         if self.lagged:
             self.ksp.setInitialGuessNonzero(True)  # the previous step's solution
         self.x = self.b.duplicate()
@@ -535,15 +550,22 @@ class MembraneSolver:
         return H
 
     def _factor(self, op: PETSc.Mat) -> None:
-        """LU of ``op`` (the symbolic analysis is reused while the pattern is that of Aaug)."""
+        """LU of ``op`` (the symbolic analysis is reused while the pattern is that of Aaug),
+        or the block preconditioner built from it (``linear = "iterative"``)."""
         tick = time.perf_counter()
-        if op is not self._pmat or op is not self._op:
-            self.ksp.setOperators(op, op)
-        self._op = self._pmat = op
-        pc = self.ksp.getPC()
-        pc.setReusePreconditioner(False)
-        pc.setUp()
-        pc.setReusePreconditioner(self.lagged)
+        if self._block is not None:
+            self.ksp.destroy()
+            self.ksp = self._block.make_ksp(op, float(self.dt_c.value))
+            self._op = self._pmat = op
+            self._base_iterations = 0
+        else:
+            if op is not self._pmat or op is not self._op:
+                self.ksp.setOperators(op, op)
+            self._op = self._pmat = op
+            pc = self.ksp.getPC()
+            pc.setReusePreconditioner(False)
+            pc.setUp()
+        self.ksp.getPC().setReusePreconditioner(self.lagged)
         self._factor_seconds = time.perf_counter() - tick
         self.timings["factor"] += self._factor_seconds
         self.stats["factorisations"] += 1
@@ -585,8 +607,11 @@ class MembraneSolver:
         # refactor once the iterations grow and the Krylov time spent on the held factorisation
         # exceeds half of what it cost (an expensive factorisation, e.g. of A + dt H with
         # contact, is kept longer than a cheap one)
-        if (self.lagged and its > self.refactor_iterations
-                and self._krylov_seconds > 0.5 * self._factor_seconds):
+        if self._block is not None and not self._base_iterations:
+            self._base_iterations = its
+        limit = (1.5 * self._base_iterations if self._block is not None
+                 else self.refactor_iterations)
+        if self.lagged and its > limit and self._krylov_seconds > 0.5 * self._factor_seconds:
             self._factor_due = True
 
     # -- diagnostics ----------------------------------------------------------------------

@@ -21,6 +21,8 @@ BAD = [
     (["--set", "time.dt=0"], "time.dt must be"),
     (["--set", "time.dt=-0.1"], "time.dt must be"),
     (["--set", "colour=3"], "unknown scene key"),
+    (["--set", "solver.lagged_lu=true"], 'write solver.linear = "lagged"'),
+    (["--set", "solver.linear=cg"], "solver.linear must be one of"),
     (["--set", "time.stall_steps=-1"], "time.stall_steps must be"),
     (["--set", "initial.kind=cube"], "initial.kind must be one of"),
     (["--set", "mesh.order=3"], "mesh.order must be one of"),

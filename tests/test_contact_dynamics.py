@@ -125,20 +125,24 @@ def test_stop_at_contact_ends_at_first_flag(tmp_path, contact_run):
     assert json.loads((out / "status.json").read_text())["stopped_at_contact"] is False
 
 
-def test_lagged_with_contact_stiffness_matches_direct(tmp_path, implicit_run):
-    """Implicit contact through first contact with lagged LU: the Krylov solves apply A + dt H
-    as a sum (assembled only to be factorised) and follow the fresh-LU trajectory."""
-    lag = tmp_path / "lag"
-    r = _cli("run", "collapse_reference", "--out", str(lag), *SHORT_IMPLICIT,
-             "--set", "solver.lagged_lu=true")
+@pytest.mark.parametrize("linear,rtol", [("lagged", 1e-7), ("iterative", 1e-8)])
+def test_reused_solver_with_contact_stiffness_matches_direct(tmp_path, implicit_run, linear,
+                                                             rtol):
+    """Implicit contact through first contact with a factorisation (lagged) or a block
+    preconditioner (iterative) built from A + dt H and reused: the Krylov solves apply A + dt H
+    as a sum (assembled only to be factorised or to build the preconditioner) and follow the
+    fresh-LU trajectory."""
+    out = tmp_path / linear
+    r = _cli("run", "collapse_reference", "--out", str(out), *SHORT_IMPLICIT,
+             "--set", f"solver.linear={linear}")
     assert r.returncode == 0, r.stderr
-    ref, got = _rows(implicit_run / "timeseries.csv"), _rows(lag / "timeseries.csv")
+    ref, got = _rows(implicit_run / "timeseries.csv"), _rows(out / "timeseries.csv")
     assert sum(row["contact_flagged"] > 0 for row in ref) > 5, "the run must reach contact"
     assert [row["step"] for row in ref] == [row["step"] for row in got]
     for key in ("E_b", "E_c", "D", "max_speed"):
         x = np.array([row[key] for row in ref])
         y = np.array([row[key] for row in got])
-        assert np.abs(x - y).max() <= 1e-7 * np.abs(x).max(), key
-    st = json.loads((lag / "status.json").read_text())["linear_solver"]
+        assert np.abs(x - y).max() <= rtol * np.abs(x).max(), key
+    st = json.loads((out / "status.json").read_text())["linear_solver"]
     assert st["factorisations"] < st["solves"], st
     assert st["unassembled_sum_solves"] > 0, st  # Krylov on A + dt H as a sum

@@ -1,4 +1,4 @@
-"""Lagged factorisation (solver.lagged_lu): the same trajectory as fresh LU every step, fewer
+"""Lagged factorisation (solver.linear = lagged): the same trajectory as fresh LU every step, fewer
 factorisations, refactorisation on demand."""
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ def _run(**solver):
 
 def test_lagged_matches_direct_with_fewer_factorisations():
     ref, st_ref = _run()
-    lag, st_lag = _run(lagged_lu=True)
+    lag, st_lag = _run(linear="lagged")
     assert [r["step"] for r in ref] == [r["step"] for r in lag]
     for key in ("E_b", "volume", "area", "D", "max_speed"):
         x = np.array([r[key] for r in ref])
@@ -33,6 +33,6 @@ def test_lagged_matches_direct_with_fewer_factorisations():
 
 
 def test_refactorises_when_iterations_grow():
-    _, st = _run(lagged_lu=True, refactor_iterations=1)
+    _, st = _run(linear="lagged", refactor_iterations=1)
     assert st["factorisations"] > 1, st
 

@@ -33,8 +33,10 @@ CONTROLLED = ["--set", "time.scheme=extrapolated", "--set", "time.tolerance=0.1"
 # the same steps and agree like the fixed-step runs
 @pytest.mark.parametrize("extra,nrows,rtol",
                          [(["--set", "time.scheme=euler"], 9, 1e-8), ([], 9, 1e-8),
+                          (["--set", "time.scheme=euler", "--set", "solver.linear=iterative"], 9,
+                           1e-8),
                           pytest.param(CONTROLLED, None, 1e-8, marks=pytest.mark.slow)],
-                         ids=["euler", "bdf2", "error_controlled"])
+                         ids=["euler", "bdf2", "iterative", "error_controlled"])
 def test_two_ranks_match_serial(tmp_path, extra, nrows, rtol):
     env = dict(os.environ, PYTHONWARNINGS="ignore")
     cmd = [sys.executable, "-m", "membrane_fem.cli", *ARGS, *extra]

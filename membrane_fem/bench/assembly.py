@@ -142,7 +142,7 @@ def lagged_run(mode: str, vertices: int, steps: int) -> dict:
     folder = ROOT / "results" / "bench_assembly" / mode
     cmd = [sys.executable, "-m", "membrane_fem.cli", "run", "growth", "--out", str(folder),
            "--overwrite", "--no-progress", "--set", "gamma=1", "--set", f"mesh.vertices={vertices}",
-           "--set", "time.scheme=extrapolated", "--set", "solver.lagged_lu=true",
+           "--set", "time.scheme=extrapolated", "--set", "solver.linear=lagged",
            "--set", f"time.t_end={steps * 0.0012}", "--set", "output.every=1000",
            "--set", f"solver.assembly={mode}"]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)

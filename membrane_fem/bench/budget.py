@@ -46,7 +46,7 @@ def run(folder: Path, vertices: int, t_end: float, extra: list[str], *,
     cmd = [str(exe), "run", "collapse_reference", "--out", str(folder), "--overwrite",
            "--no-progress",
            "--set", f"mesh.vertices={vertices}", "--set", "contact.cutoff=0",
-           "--set", "contact.implicit=true", "--set", "solver.lagged_lu=true",
+           "--set", "contact.implicit=true", "--set", "solver.linear=lagged",
            "--set", "time.scheme=extrapolated", "--set", f"time.t_end={t_end}",
            "--set", "output.every=20"]
     if fixed_dt is None:

@@ -25,7 +25,7 @@ from membrane_fem import scene as sc
 from membrane_fem.simulation import Simulation
 
 COLLAPSE = {"initial": {"kind": "noise", "amplitude": 1e-3, "seed": 1},
-            "solver": {"lagged_lu": True}}
+            "solver": {"linear": "lagged"}}
 CASES = {
     # Gamma = 2 on 800 vertices: the explicit penalty chatters once the vesicle has collapsed
     "gamma2_800_to_0.04": dict(COLLAPSE, gamma=2.0, mesh={"vertices": 800},

@@ -1,6 +1,6 @@
 """Lagged factorisation against fresh LU every step: amortised cost and trajectory difference.
 
-For each case the same scene runs twice in this process, with ``solver.lagged_lu`` false
+For each case the same scene runs twice in this process, with ``solver.linear`` = lu
 (MUMPS LU every solve) and true (GMRES preconditioned by an earlier LU, refactorised when a
 solve needs more than ``solver.refactor_iterations`` iterations). Reported per case: wall time
 per step, the linear-solver time per step (numeric factorisation + Krylov/triangular solves),
@@ -42,7 +42,7 @@ QUICK = {"growth_l4_800": dict(CASES["growth_l4_3230"], mesh={"vertices": 800})}
 def run(raw: dict, lagged: bool) -> tuple[list[dict], dict]:
     """One case with or without lagged LU: its rows and its cost."""
     scene = sc.load(dict(raw, output={"shapes": False},
-                         solver={"lagged_lu": lagged}))
+                         solver={"linear": "lagged" if lagged else "lu"}))
     sim = Simulation(scene)
     tick = time.perf_counter()
     rows = sim.run(None, progress=False)

@@ -52,7 +52,8 @@ def fem_rate(l: int, gamma: float, vertices: int, dt: float, nsteps: int, skip: 
     time (scene, set-up and run)."""
     tick = time.perf_counter()
     rate, _ = mode_rate(l, gamma, dt, vertices, nsteps, skip, amplitude, scheme=scheme,
-                        bending={"curvature_degree": degree}, solver={"lagged_lu": lagged})
+                        bending={"curvature_degree": degree},
+                        solver={"linear": "lagged" if lagged else "lu"})
     wall = time.perf_counter() - tick
     theory = float(growth_rate_theory(l, gamma))
     return {"method": f"fem_k{degree}" + ("" if scheme == "euler" else "_extrapolated"),

@@ -86,7 +86,8 @@ def main(preset: str, gammas: str, ranks: int, t_end_scale: float, dt_scale: flo
     if not collect_only:
         sets = [f"mesh.vertices={p['vertices']}", f"analysis.spectrum_lmax={p['lmax']}",
                 "time.scheme=extrapolated", "initial.amplitude=1e-4", "output.every=1000",
-                f"solver.lagged_lu={str(p['lagged']).lower()}", f"initial.lmax={p['noise_lmax']}"]
+                f"solver.linear={'lagged' if p['lagged'] else 'lu'}",
+                f"initial.lmax={p['noise_lmax']}"]
         code = sweep.run("growth", [float(g) for g in gammas.split(",")], out, ranks=ranks,
                          t_end_scale=float(str(t_end_scale)), dt_scale=float(f"{dt_scale:g}"),
                          sets=sets)

@@ -84,7 +84,7 @@ def run_sweep(preset: str, gammas: str, out: Path) -> None:
     """The preset's collapse runs (finished ones are skipped)."""
     p = PRESETS[preset]
     sets = [f"mesh.vertices={p['vertices']}", f"contact.cutoff={p['cutoff']}",
-            "contact.implicit=true", "solver.lagged_lu=true",
+            "contact.implicit=true", "solver.linear=lagged",
             "time.scheme=extrapolated", f"time.tolerance={p['tolerance']}",
             "output.every=5", *p["extra"]]
     if sweep.run("collapse_reference", [float(g) for g in gammas.split(",")], out, t_end_scale=0.1,

@@ -56,7 +56,7 @@ def new_run(scene: str, **sets: object) -> list[str]:
 #: (they run bdf2 and, for the collapse, error control, implicit contact, lagged LU and mesh
 #: maintenance): first-order Euler steps at the scene's dt, fresh LU, explicit contact.
 REFERENCE = {"time__scheme": "euler", "time__tolerance": 0, "time__dt_min": 0}
-REFERENCE_COLLAPSE = {**REFERENCE, "contact__implicit": "false", "solver__lagged_lu": "false",
+REFERENCE_COLLAPSE = {**REFERENCE, "contact__implicit": "false", "solver__linear": "lu",
                       "mesh__redistribute": "false", "mesh__redistribute_energy": 0,
                       "mesh__remesh_quality": 0}
 GROWTH = {**REFERENCE, "mesh__vertices": 412, "time__dt": 0.001, "time__t_end": 0.02,
@@ -77,7 +77,7 @@ CASES: dict[str, dict] = {
     "collapse_explicit": {"runs": [new_run("collapse", **COLLAPSE)], "expect": ["contact"]},
     # linearly implicit contact with lagged LU factorisations
     "collapse_implicit": {"runs": [new_run("collapse", **{**COLLAPSE, "contact__implicit": "true",
-                                                          "solver__lagged_lu": "true"})],
+                                                          "solver__linear": "lagged"})],
                           "expect": ["contact"]},
     # the collapse's start under error control (eps = 0.05): 3 rejected steps (retried
     # shorter), dt varying on the controller's geometric grid (step_error column)
@@ -91,7 +91,7 @@ CASES: dict[str, dict] = {
     # scheme's history goes through checkpoint.npz. Fresh LU: lagged LU refactorises on
     # measured times, which moves a trajectory by ~1e-11 from one run to the next
     "bdf2_tol": {"runs": [new_run("collapse", mesh__vertices=412, contact__cutoff=0,
-                                  solver__lagged_lu="false", time__tolerance=0.05,
+                                  solver__linear="lu", time__tolerance=0.05,
                                   time__t_end=0.006, output__every=5),
                           ["run", "--resume", "{out}", "--set", "time.t_end=0.012",
                            "--no-progress"]],
