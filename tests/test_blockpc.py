@@ -28,7 +28,7 @@ def lu_rows():
 
 def _agree(a, b, rtol):
     """The trajectory to ``rtol``; the budget residual, a difference of the power terms that
-    carries the Krylov error, to 10 rtol of their size (measured 3.2e-8 over 20 steps)."""
+    carries the Krylov error, to 10 rtol of their size."""
     assert [r["step"] for r in a] == [r["step"] for r in b]
     for key in ("E_b", "volume", "area", "D", "max_speed", "residual"):
         x = np.array([r[key] for r in a])
