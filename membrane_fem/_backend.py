@@ -22,6 +22,31 @@ def init_petsc(argv: list[str]) -> None:
     petsc4py.init(argv)
 
 
+class option_defaults:
+    """``defaults`` in PETSc's options database under ``prefix`` while a solver is configured
+    (options the user gave win), removed afterwards so that solvers configured later in the same
+    process, with other defaults, are not affected."""
+
+    def __init__(self, prefix: str, defaults: dict) -> None:
+        self.prefix, self.defaults = prefix, defaults
+
+    def __enter__(self):
+        from petsc4py import PETSc
+
+        opts = PETSc.Options()
+        self.added = [k for k in self.defaults if not opts.hasName(self.prefix + k)]
+        for k in self.added:
+            opts[self.prefix + k] = self.defaults[k]
+        return self
+
+    def __exit__(self, *exc) -> None:
+        from petsc4py import PETSc
+
+        opts = PETSc.Options()
+        for k in self.added:
+            opts.delValue(self.prefix + k)
+
+
 def require_dolfinx() -> None:
     """Refuse a dolfinx older than 0.11 (e.g. Debian's python3-dolfinx 0.5)."""
     import dolfinx

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from mpi4py import MPI
 
-from membrane_fem import _backend  # noqa: F401
+from membrane_fem import _backend
 
 # isort: split
 
@@ -57,26 +57,6 @@ REGULARISATION = 1.0
 ALPHA = 2.0
 
 
-class _Defaults:
-    """``DEFAULTS`` in the options database under ``prefix`` while the preconditioner is built
-    (options the user gave win), removed afterwards."""
-
-    def __init__(self, prefix: str) -> None:
-        self.prefix = prefix
-
-    def __enter__(self):
-        opts = PETSc.Options()
-        self.added = [k for k in DEFAULTS if not opts.hasName(self.prefix + k)]
-        for k in self.added:
-            opts[self.prefix + k] = DEFAULTS[k]
-        return self
-
-    def __exit__(self, *exc) -> None:
-        opts = PETSc.Options()
-        for k in self.added:
-            opts.delValue(self.prefix + k)
-
-
 class BlockPreconditioner:
     """Builds the FGMRES solver with the nested fieldsplit preconditioner for one matrix.
 
@@ -100,14 +80,15 @@ class BlockPreconditioner:
         self._Kp = fpetsc.create_matrix(self._kp_form)
         self._mq = fpetsc.create_vector(Q)
         self._keep: list = []  # the matrices the current KSP refers to
+        self._rows = self._field_rows()  # fixed for the solver's mesh
 
     # -- index sets -----------------------------------------------------------------------
     def _field_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Global rows of v, lambda, kappa and the six multipliers (owned by this rank)."""
         s = self.solver
         rs = s._row_start
-        rows = []
-        for k in range(3):
+        rows = [(s.vel_rows + rs).astype(PETSc.IntType)]
+        for k in (1, 2):
             ones = [fem.Function(s.V), fem.Function(s.Q), fem.Function(s.K)]
             ones[k].x.array[:] = 1.0
             mask = s.b.duplicate()
@@ -222,7 +203,7 @@ class BlockPreconditioner:
         built from it; its operator may be replaced later (a reused preconditioner)."""
         for m in self._keep:
             m.destroy()
-        iv, il, ik, im = self._field_rows()
+        iv, il, ik, im = self._rows
         is_k = self._is(ik)
         s_rows = np.sort(np.concatenate([iv, il, im]))
         is_s = self._is(s_rows)
@@ -246,7 +227,7 @@ class BlockPreconditioner:
         opts = PETSc.Options()
         inner = self.prefix + "fieldsplit_s_pc_type"
         own_inner = not opts.hasName(inner) or opts.getString(inner) == "fieldsplit"
-        with _Defaults(self.prefix):
+        with _backend.option_defaults(self.prefix, DEFAULTS):
             ksp = PETSc.KSP().create(self.comm)
             ksp.setOptionsPrefix(self.prefix)
             ksp.setOperators(pmat, pmat)

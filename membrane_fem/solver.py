@@ -25,7 +25,7 @@ from collections import defaultdict
 import numpy as np
 from mpi4py import MPI
 
-from membrane_fem import _backend  # noqa: F401
+from membrane_fem import _backend
 
 # isort: split
 
@@ -69,23 +69,13 @@ MASS_DEFAULTS = {"ksp_type": "cg", "pc_type": "jacobi", "ksp_rtol": 1e-13, "ksp_
 
 
 def _ksp(comm: MPI.Comm, A: PETSc.Mat, prefix: str, defaults: dict) -> PETSc.KSP:
-    """A KSP with options prefix ``prefix``: ``defaults`` unless the user set that option.
-
-    The defaults are put into the options database only for ``setFromOptions`` and removed
-    again, so that solvers created later in the same process (with other defaults) are not
-    affected; options given on the command line always win.
-    """
+    """A KSP with options prefix ``prefix``: ``defaults`` unless the user set that option
+    (:class:`membrane_fem._backend.option_defaults`)."""
     ksp = PETSc.KSP().create(comm)
     ksp.setOperators(A)
     ksp.setOptionsPrefix(prefix)
-    opts = PETSc.Options()
-    added = [prefix + key for key in defaults if not opts.hasName(prefix + key)]
-    for key, value in defaults.items():
-        if prefix + key in added:
-            opts[prefix + key] = value
-    ksp.setFromOptions()
-    for name in added:
-        opts.delValue(name)
+    with _backend.option_defaults(prefix, defaults):
+        ksp.setFromOptions()
     return ksp
 
 
