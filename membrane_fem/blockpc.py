@@ -187,7 +187,12 @@ class BlockPreconditioner:
             idx = np.arange(nq, nq + 6, dtype=PETSc.IntType)
             rows.append(np.repeat(idx, 6))
             cols.append(np.tile(idx, 6))
-            vals.append((-REGULARISATION * s.mu * np.linalg.inv(G)).ravel())
+            # fixed modes: -gamma_r mu G^-1; a free mode's multiplier row is 1 mu_k = 0
+            fixed = s.fixed_modes
+            ginv = np.diag(np.where(fixed, 0.0, 1.0))
+            ginv[np.ix_(fixed, fixed)] = -REGULARISATION * s.mu * np.linalg.inv(
+                G[np.ix_(fixed, fixed)])
+            vals.append(ginv.ravel())
         P = PETSc.Mat().create(self.comm)
         n = (qe - qs) + extra
         P.setSizes(((n, nq + 6), (n, nq + 6)))

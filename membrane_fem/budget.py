@@ -53,7 +53,10 @@ class InstantBudget:
             self.solver = MembraneSolver(
                 run.model.mesh, gamma=s["gamma"], dt=run.model.dt, implicit=False,
                 curvature_degree=s["bending.curvature_degree"],
-                quadrature_degree=s["solver.quadrature_degree"], assembly=s["solver.assembly"])
+                quadrature_degree=s["solver.quadrature_degree"], assembly=s["solver.assembly"],
+                reduced_volume=s["osmotic.reduced_volume"],
+                permeability=s["membrane.permeability"])
+            self.solver.volume0 = run.model.volume0
         return self.solver
 
     def _truncate(self, run, frames: int) -> None:

@@ -48,6 +48,7 @@ class Snapshot:
     surface: tuple
     dt_trial: float
     area0: float | None
+    volume0: float | None
     rows: int
     frames: int
 
@@ -241,7 +242,8 @@ class Integrator:
             surface = frame.surface if frame is not None and frame.surface is not None \
                 else gather_surface(self.model.mesh)
             self.snapshot = Snapshot(copy.deepcopy(self.state), surface, self.dt_trial,
-                                     self.model.area0, self.nrows, self.nframes)
+                                     self.model.area0, self.model.volume0, self.nrows,
+                                     self.nframes)
 
     def recover(self, e: RunFailure) -> bool:
         """A step-limiter stop for an element that would invert, with ``mesh.remesh_quality``:

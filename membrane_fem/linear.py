@@ -24,9 +24,10 @@ from membrane_fem.spectral import fit_rate
 def mode_scene(l: int, gamma: float, dt: float, vertices: int, nsteps: int,
                amplitude: float = 1e-4, *, mesh: dict | None = None,
                bending: dict | None = None, solver: dict | None = None,
-               **time_keys) -> dict:
+               membrane: dict | None = None, **time_keys) -> dict:
     """The resolved scene of a mode run: ``nsteps`` steps of ``dt`` on the ``vertices`` sphere
-    with Y_l0 of ``amplitude``, no shape series. ``mesh``, ``bending`` and ``solver``: more keys
+    with Y_l0 of ``amplitude``, no shape series. ``mesh``, ``bending``, ``solver`` and
+    ``membrane``: more keys
     of those tables (only the tables given are set); ``time_keys``: more keys of ``[time]``."""
     raw: dict = {"gamma": gamma, "mesh": {"vertices": vertices, **(mesh or {})},
                  "initial": {"kind": "mode", "l": l, "amplitude": amplitude},
@@ -36,6 +37,8 @@ def mode_scene(l: int, gamma: float, dt: float, vertices: int, nsteps: int,
         raw["bending"] = bending
     if solver is not None:
         raw["solver"] = solver
+    if membrane is not None:
+        raw["membrane"] = membrane
     return sc.load(raw)
 
 

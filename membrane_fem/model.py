@@ -78,10 +78,11 @@ class Membrane:
         mesh: The distributed P2 surface mesh (membrane_fem.build).
         counters: The run's counters (solves, redistribution passes); shared with the run.
         area0: The total area the area-drift feedback returns to (None: the first solve's).
+        volume0: The initial volume V_0 of the solute law [p](V) (None: this shape's).
     """
 
     def __init__(self, scene: dict[str, Any], mesh, *, counters: Counters | None = None,
-                 area0: float | None = None) -> None:
+                 area0: float | None = None, volume0: float | None = None) -> None:
         self.scene = scene
         self.mesh = mesh
         self.comm = mesh.comm
@@ -94,13 +95,18 @@ class Membrane:
             quadrature_degree=scene["solver.quadrature_degree"],
             linear=scene["solver.linear"],
             refactor_iterations=scene["solver.refactor_iterations"],
-            assembly=scene["solver.assembly"])
+            assembly=scene["solver.assembly"],
+            reduced_volume=scene["osmotic.reduced_volume"],
+            permeability=scene["membrane.permeability"])
         self.inversion = InversionCheck(self.mesh)
         ninv = self.inversion.count()
         if ninv:
             raise MeshError(f"the initial shape has {ninv} inverted or degenerate element(s): "
                             "initial.amplitude is too large for this mesh (or the mesh file is "
                             "folded)")
+        if self.solver.reduced_volume:
+            self.solver.volume0 = (volume0 if volume0 is not None
+                                   else self.solver.scalar(self.solver.vol_form))
         X = ufl.SpatialCoordinate(self.mesh)
         n = ufl.CellNormal(self.mesh)
         dx = self.solver.dx
@@ -112,6 +118,10 @@ class Membrane:
             nverts = self.mesh.topology.index_map(0).size_global
             self.lmax = scene["analysis.lmax"] or min(max(scene["initial.l"] + 4, 8),
                                                       resolution_lmax(nverts))
+        if self.solver.reduced_volume:
+            self.columns.append("pressure_jump")
+        if self.solver.Dh_form is not None:
+            self.columns.append("D_hydraulic")
         if scene["time.tolerance"]:
             self.columns.append("step_error")
         self.spectrum_lmax = scene["analysis.spectrum_lmax"]
@@ -331,6 +341,7 @@ class Membrane:
         s = self.solver
         row: dict[str, float] = {"step": step, "t": t, "dt": dt}
         row.update(s.energies())
+        s.update_pressure()  # [p] of this shape (a scheme may have solved at another)
         r = s.rates()
         if self.area0 is None:
             self.area0 = row["area"]
@@ -343,6 +354,10 @@ class Membrane:
                     "area_power": r.area_power,
                     "residual": r.residual, "area_drift": row["area"] / self.area0 - 1.0,
                     "min_quality": min_quality(self.mesh), "max_speed": self.max_speed()})
+        if s.reduced_volume:
+            row["pressure_jump"] = float(s.p.value)
+        if s.Dh_form is not None:
+            row["D_hydraulic"] = r.D_h
         if self.redistribution is not None:
             row["redistribution_move"] = self.redistribution_move
             if self.scene["mesh.redistribute_energy"]:
@@ -360,6 +375,11 @@ class Membrane:
             S = spectral.power_spectrum(c, self.spectrum_lmax)
             row.update({f"S_{l}": float(S[l]) for l in range(2, self.spectrum_lmax + 1)})
         return row
+
+    @property
+    def volume0(self) -> float | None:
+        """V_0 of the solute law (None without solute)."""
+        return self.solver.volume0
 
     def area(self) -> float:
         """Total area of the current shape."""

@@ -151,6 +151,7 @@ class Checkpoints(Monitor):
     def checkpoint(self, run, frame: Frame | None) -> None:
         surface = frame.surface if frame is not None else None
         state = run.state.checkpoint(dt_trial=run.dt_trial, area0=run.model.area0,
+                                     volume0=run.model.volume0,
                                      rows=self.writer.nrows, frames=self.writer.nframes,
                                      order=geometry_order(run.model.mesh), wall=run.wall())
         state.update(run.scheme.checkpoint(run.model))

@@ -66,7 +66,8 @@ def rebuild(run, snap) -> Membrane:
     try:
         mesh = distribute_mesh(comm, result.x if result else None,
                                result.cells if result else None, order)
-        return Membrane(scene, mesh, counters=run.state.counters, area0=snap.area0)
+        return Membrane(scene, mesh, counters=run.state.counters, area0=snap.area0,
+                        volume0=snap.volume0)
     except MeshError as e:
         if folder is not None and comm.rank == 0:  # the state before the remesh stands
             os.replace(folder / PRE_REMESH, folder / checkpoint.NAME)

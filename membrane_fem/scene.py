@@ -83,6 +83,16 @@ KEYS: dict[str, Key] = {
     "initial.lmax": Key(int, 0, lambda n: n >= 0, ">= 0 (0: the mesh's resolution)",
                         doc="highest noise degree (0: the largest l with (l+1)^2 <= "
                             "vertices / 4)"),
+    "membrane.permeability": Key(float, math.inf, lambda L: L > 0.0, "a number > 0 (inf: none)",
+                                 doc="hydraulic permeability L_p (units R^2 / mu): the normal "
+                                     "velocity permeates the membrane and dissipates "
+                                     "int (v.n)^2 / L_p; inf: the paper's limit, the "
+                                     "solvent crosses freely (no term)"),
+    "osmotic.reduced_volume": Key(float, 0.0, lambda v: math.isfinite(v) and 0.0 <= v < 1.0,
+                                  "a number in [0, 1)",
+                                  doc="v* = V*/V_0 of a trapped internal solute (van 't Hoff): "
+                                      "the jump at volume V is [p]_0 (1 - V*/V) / (1 - v*), "
+                                      "[p]_0 of gamma; 0: the constant pressure jump"),
     "bending.curvature_degree": Key(int, 2, choices=(1, 2),
                                     doc="degree of the curvature auxiliary (2: default, see docs)"),
     "bending.implicit": Key(bool, True, doc="linearly implicit stiff bending part"),
@@ -320,6 +330,13 @@ def resolve(scene: dict[str, Any]) -> dict[str, Any]:
     if scene["time.tolerance"] and scene["time.scheme"] == "euler":
         raise SceneError("time.tolerance needs time.scheme = \"bdf2\" or \"extrapolated\" "
                          "(the Euler scheme has no error estimate)")
+    if scene["osmotic.reduced_volume"] and g == 0:
+        raise SceneError("osmotic.reduced_volume > 0 needs gamma > 0: the solute law scales the "
+                         "initial pressure jump [p]_0 = 16 pi gamma, which is 0")
+    if scene["osmotic.reduced_volume"] and scene["solver.linear"] == "iterative":
+        raise SceneError("osmotic.reduced_volume > 0 needs solver.linear = \"lu\" or "
+                         "\"lagged\": the iterative solver's preconditioner has no block for "
+                         "the solute law's pressure row")
     if scene["time.stop_at_contact"] and not scene["contact.enabled"]:
         raise SceneError("time.stop_at_contact needs contact.enabled = true (first contact is "
                          "detected by the contact module's face flags)")

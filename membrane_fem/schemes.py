@@ -277,7 +277,7 @@ class BDF2(Euler):
             held = model.contact.held() if model.contact is not None else None
             source = self._area_source(model, beta * dt, area_n, h.w)
             source = model.solve(beta * dt, load_star, at=at, source=source, history=h.w)
-            power = s.scalar(s.D_form) - (s.scalar(s.tension_work_form) if source else 0.0)
+            power = s.dissipation() - (s.scalar(s.tension_work_form) if source else 0.0)
         finally:
             x[:] = x_n
         v_new = s.v.x.array.copy()

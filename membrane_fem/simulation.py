@@ -61,7 +61,11 @@ class Simulation:
             mesh = distribute_mesh(comm, resume["x"], resume["cells"], int(resume["order"]))
             self.state = State.from_checkpoint(resume)
         area0 = float(resume["area0"]) if resume is not None else None
-        self.model = Membrane(scene, mesh, counters=self.state.counters, area0=area0)
+        volume0 = None  # NaN (or absent): the run has no solute
+        if resume is not None and np.isfinite(float(resume.get("volume0", np.nan))):
+            volume0 = float(resume["volume0"])
+        self.model = Membrane(scene, mesh, counters=self.state.counters, area0=area0,
+                              volume0=volume0)
         # the remesh target is fixed once, from the mesh the run started with
         self.state.remesh_h = (float(scene["mesh.remesh_edge"]) or self.state.remesh_h
                                or equilateral_edge(mesh))

@@ -19,6 +19,7 @@ prefix ``mf_stokes_``. The explicit curvature kappa^n (mass solve, prefix
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections import defaultdict
 
@@ -40,6 +41,8 @@ import forms.bending as fb
 import forms.dissipation as fd
 import forms.geometry as fg
 import forms.incompressibility as fi
+import forms.osmotic as fos
+import forms.permeation as fpm
 import forms.pressure as fpr
 from membrane_fem.assembly import BlockAssembler
 from membrane_fem.blockpc import BlockPreconditioner
@@ -93,11 +96,12 @@ def _ghost_scatter(vec: PETSc.Vec) -> None:
 class StepRates:
     """Power terms of one solve (units kappa_b / t_c), all evaluated at X^n along v^n."""
 
-    D: float
+    D: float  # the whole dissipation rate: viscous plus hydraulic
     dEb: float
     dEp: float
     dEc: float
     area_power: float = 0.0  # int lambda div_G v (= s int lambda): work on the area feedback
+    D_h: float = 0.0  # its hydraulic part (1/L_p) int (v . n)^2 (finite permeability)
 
     @property
     def residual(self) -> float:
@@ -109,7 +113,12 @@ class MembraneSolver:
 
     Args:
         mesh: Surface mesh; its coordinate element must equal the velocity element (P2).
-        gamma: Osmotic parameter Gamma = [p] R^3 / (16 pi kappa_b).
+        gamma: Osmotic parameter Gamma = [p]_0 R^3 / (16 pi kappa_b).
+        reduced_volume: v* of the trapped solute (:mod:`forms.osmotic`): [p] = [p](V), with
+            V_0 = :attr:`volume0`; 0: the constant jump [p]_0.
+        permeability: L_p (units R^2 / mu; :mod:`forms.permeation`); inf: no hydraulic
+            dissipation. Finite, it dissipates translations, which are then left free (only
+            the three rotations are fixed).
         dt: Time step (units t_c).
         curvature_degree: Degree of the curvature auxiliary (1 or 2).
         implicit: Treat the stiff bending part linearly implicitly (theta = 1) or explicitly.
@@ -132,10 +141,30 @@ class MembraneSolver:
     def __init__(self, mesh, *, gamma: float, dt: float, curvature_degree: int = 2,
                  implicit: bool = True, quadrature_degree: int = 4, kappa_b: float = 1.0,
                  mu: float = 1.0, linear: str = "lu", refactor_iterations: int = 8,
-                 assembly: str = "native") -> None:
+                 assembly: str = "native", reduced_volume: float = 0.0,
+                 permeability: float = math.inf) -> None:
         self.mesh = mesh
         self.comm = mesh.comm
         self.gamma = float(gamma)
+        if not 0.0 <= reduced_volume < 1.0:
+            raise ValueError(f"reduced_volume must be in [0, 1), not {reduced_volume!r}")
+        if not permeability > 0.0:
+            raise ValueError(f"permeability must be > 0 (inf: none), not {permeability!r}")
+        self.reduced_volume = float(reduced_volume)
+        self.permeability = float(permeability)
+        #: the initial volume V_0 of the solute law (set by the first pressure update if None)
+        self.volume0: float | None = None
+        #: the rigid modes held fixed by a multiplier (translations are free with permeation)
+        self.fixed_modes = np.array([not math.isfinite(self.permeability)] * 3 + [True] * 3)
+        #: [p](V) linearly implicit (with the implicit bending): [p]^{n+1} = [p](V^n) + dp,
+        #: dp = dt [p]'(V^n) int v . n, a seventh border row and column (docs/formulation.md)
+        self.implicit_pressure = bool(self.reduced_volume) and implicit
+        self.nborder = 7 if self.implicit_pressure else 6
+        if self.implicit_pressure and linear == "iterative":
+            raise ValueError("the iterative solver does not take the solute law's pressure "
+                             "row (osmotic.reduced_volume > 0): use linear = 'lu' or 'lagged'")
+        self._dp_dv = 0.0
+        self.pressure_increment = 0.0
         self.kappa_b = float(kappa_b)
         self.mu = float(mu)
         if linear not in LINEAR_SOLVERS:
@@ -167,7 +196,8 @@ class MembraneSolver:
         self.kappa_new = fem.Function(self.K, name="curvature_new")
         self.kappa = fem.Function(self.K, name="curvature")  # kappa^n, exact for X^n
         self.dt_c = fem.Constant(mesh, PETSc.ScalarType(dt))
-        self.p = fem.Constant(mesh, PETSc.ScalarType(fpr.pressure_jump(gamma)))
+        self.p0 = fpr.pressure_jump(gamma)
+        self.p = fem.Constant(mesh, PETSc.ScalarType(self.p0))  # [p](V^n) with solute
         self.load = fem.Function(self.V, name="load")  # nodal virtual-work vector (contact hook)
         self.has_load = False
         #: the history velocity of :meth:`solve` (the BDF2 scheme's), and its form (compiled
@@ -185,9 +215,12 @@ class MembraneSolver:
         a_vk, a_kv, a_kk, L_v, L_k = fb.implicit_blocks(
             mesh, v, w, k, eta, self.kappa, self.kappa_b, self.dt_c, theta, dx)
 
+        a_vv = fd.dissipation(v, w, n, self.mu, dx)
+        if math.isfinite(self.permeability):
+            a_vv = a_vv + fpm.permeation(v, w, n, self.permeability, dx)
+
         def bilinear(lam, q):
-            return [[fd.dissipation(v, w, n, self.mu, dx), -fi.incompressibility(lam, w, dx),
-                     a_vk],
+            return [[a_vv, -fi.incompressibility(lam, w, dx), a_vk],
                     [-fi.incompressibility(q, v, dx), None, None],
                     [a_kv, None, a_kk]]
 
@@ -206,6 +239,7 @@ class MembraneSolver:
         self.c_form = fem.form(fb.curvature_rhs(mesh, eta, dx))
         # Rigid modes (mass-weighted: int r_k . w) and diagnostics.
         self.z_forms = [fem.form(ufl.inner(r, w) * dx) for r in fg.rigid_modes(mesh)]
+        self._zvol_form = fem.form(fpr.pressure_force(mesh, 1.0, w, dx))  # z = int w . n
         self._diagnostic_forms(n, dx)
 
         #: Accumulated wall time per phase (seconds): curvature, assemble, factor, solve.
@@ -237,6 +271,9 @@ class MembraneSolver:
         mesh = self.mesh
         vv = self.v
         self.D_form = fem.form(fd.dissipation(vv, vv, n, self.mu, dx))
+        self.Dh_form = None
+        if math.isfinite(self.permeability):
+            self.Dh_form = fem.form(fpm.permeation(vv, vv, n, self.permeability, dx))
         self.dEb_form = fem.form(fb.bending_force(mesh, self.kappa, self.kappa_b, vv, dx))
         self.dEp_form = fem.form(fpr.pressure_force(mesh, self.p, vv, dx))
         self.Eb_form = fem.form(fb.bending_energy(self.kappa, self.kappa_b, dx))
@@ -299,22 +336,25 @@ class MembraneSolver:
         counts = comm.gather(len(vel_global), root=last)
         all_vel = comm.gather(vel_global, root=last)
         self._vel_counts = counts
-        # Border columns: each velocity row gets the six multiplier columns N..N+5.
-        brow = np.repeat(vel_global, 6)
-        bcol = np.tile(np.arange(self.N, self.N + 6, dtype=PETSc.IntType), len(vel_global))
+        # Border columns: each velocity row gets the multiplier columns N..N+nb-1 (the six
+        # rigid modes, and the pressure increment with the implicit solute law).
+        nb = self.nborder
+        brow = np.repeat(vel_global, nb)
+        bcol = np.tile(np.arange(self.N, self.N + nb, dtype=PETSc.IntType), len(vel_global))
         coo_r = [rows, brow]
         coo_c = [cols, bcol]
-        extra = 6 if comm.rank == last else 0
+        extra = nb if comm.rank == last else 0
         if comm.rank == last:
             allv = np.concatenate(all_vel)
-            coo_r.append(np.repeat(np.arange(self.N, self.N + 6, dtype=PETSc.IntType), len(allv)))
-            coo_c.append(np.tile(allv, 6))
+            coo_r.append(np.repeat(np.arange(self.N, self.N + nb, dtype=PETSc.IntType),
+                                   len(allv)))
+            coo_c.append(np.tile(allv, nb))
             # A zero diagonal entry for each multiplier keeps MUMPS' pattern symmetric.
-            coo_r.append(np.arange(self.N, self.N + 6, dtype=PETSc.IntType))
-            coo_c.append(np.arange(self.N, self.N + 6, dtype=PETSc.IntType))
+            coo_r.append(np.arange(self.N, self.N + nb, dtype=PETSc.IntType))
+            coo_c.append(np.arange(self.N, self.N + nb, dtype=PETSc.IntType))
         self._nnz_A = len(rows)
         self.Aaug = PETSc.Mat().create(comm)
-        self.Aaug.setSizes(((nloc + extra, self.N + 6), (nloc + extra, self.N + 6)))
+        self.Aaug.setSizes(((nloc + extra, self.N + nb), (nloc + extra, self.N + nb)))
         self.Aaug.setType(PETSc.Mat.Type.AIJ)
         self.Aaug.setPreallocationCOO(np.concatenate(coo_r), np.concatenate(coo_c))
         self._coo_values = np.zeros(sum(len(r) for r in coo_r), dtype=PETSc.ScalarType)
@@ -386,8 +426,27 @@ class MembraneSolver:
         self._curv_kappa = self.kappa.x.array.copy()
 
     def _rigid_columns(self) -> list[np.ndarray]:
-        return [self._velocity_block(zf).getArray(readonly=True)[self.vel_rows].copy()
-                for zf in self.z_forms]
+        """The border columns int r_k . w of the fixed modes (zero for a free one), and with
+        the implicit solute law the volume column z = int w . n."""
+        cols = [self._velocity_block(zf).getArray(readonly=True)[self.vel_rows].copy()
+                if fixed else np.zeros(len(self.vel_rows))
+                for zf, fixed in zip(self.z_forms, self.fixed_modes, strict=True)]
+        if self.implicit_pressure:
+            cols.append(self._velocity_block(self._zvol_form).getArray(readonly=True)
+                        [self.vel_rows].copy())
+        return cols
+
+    def update_pressure(self) -> None:
+        """[p] = [p](V) of the current shape (:mod:`forms.osmotic`; constant without solute)."""
+        if not self.reduced_volume:
+            return
+        vol = self.scalar(self.vol_form)
+        if self.volume0 is None:
+            self.volume0 = vol
+        if not vol > 0.0:
+            raise SolveError(f"the enclosed volume is {vol:.6g}: the shape has turned inside out")
+        self.p.value = fos.osmotic_pressure(self.p0, self.reduced_volume, self.volume0, vol)
+        self._dp_dv = fos.osmotic_stiffness(self.p0, self.reduced_volume, self.volume0, vol)
 
     def _velocity_block(self, form) -> PETSc.Vec:
         """Assemble a linear form on V and return it as a block vector (zero lambda, kappa)."""
@@ -416,6 +475,7 @@ class MembraneSolver:
         """
         tick = time.perf_counter()
         self.update_curvature()
+        self.update_pressure()
         tock = time.perf_counter()
         self.timings["curvature"] += tock - tick
         tick = tock
@@ -453,15 +513,25 @@ class MembraneSolver:
         gathered = [self.comm.gather(c, root=last) for c in cols]
         nb = len(border)
         vals[na:na + nb] = border
+        nbord = self.nborder
         if self.comm.rank == last:
-            vals[na + nb:len(vals) - 6] = np.concatenate([np.concatenate(g) for g in gathered])
-            vals[len(vals) - 6:] = 0.0
+            vals[na + nb:len(vals) - nbord] = np.concatenate([np.concatenate(g)
+                                                              for g in gathered])
+            # a free mode's multiplier is decoupled: 1 mu_k = 0
+            vals[len(vals) - nbord:len(vals) - nbord + 6] = np.where(self.fixed_modes, 0.0, 1.0)
+            if self.implicit_pressure:  # z^T v - dp / (dt [p]'(V)) = z^T v_hist
+                vals[-1] = -1.0 / (float(self.dt_c.value) * self._dp_dv)
         self.Aaug.setValuesCOO(vals)
         self.Aaug.assemble()
         nloc = self.b.getLocalSize()
         barr = self.baug.getArray()
         barr[:nloc] = self.b.getArray(readonly=True)
         barr[nloc:] = 0.0
+        if self.implicit_pressure and history is not None:
+            own = 3 * self.V.dofmap.index_map.size_local
+            zh = self.comm.allreduce(float(np.dot(cols[6][:own], history[:own])), op=MPI.SUM)
+            if self.comm.rank == last:
+                barr[nloc + 6] = zh
         op = self.Aaug
         self._H = None
         if stiffness is not None and self.comm.allreduce(len(stiffness[0]), op=MPI.SUM):
@@ -481,8 +551,11 @@ class MembraneSolver:
         self.x.getArray()[:] = xa[:nloc]
         lapetsc._ghost_update(self.x, PETSc.InsertMode.INSERT, PETSc.ScatterMode.FORWARD)
         fpetsc.assign(self.x, [self.v, self.lam, self.kappa_new])
-        mu = xa[nloc:] if self.comm.rank == last else np.zeros(6)
-        self.mu_rigid = self.comm.bcast(np.array(mu), root=last)
+        mu = xa[nloc:] if self.comm.rank == last else np.zeros(self.nborder)
+        mu = self.comm.bcast(np.array(mu), root=last)
+        self.mu_rigid = mu[:6]
+        #: the pressure increment [p]^{n+1} - [p](V^n) of the implicit solute law (else 0)
+        self.pressure_increment = float(mu[6]) if self.implicit_pressure else 0.0
         if self._H is not None and self.has_load:  # applied load F - dt H v (for the budget)
             hv = self._H.createVecLeft()
             self._H.mult(self.xaug, hv)
@@ -608,6 +681,11 @@ class MembraneSolver:
     def scalar(self, form) -> float:
         return self.comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
 
+    def dissipation(self) -> float:
+        """D of the computed v: viscous, plus hydraulic with finite permeability."""
+        D = self.scalar(self.D_form)
+        return D + self.scalar(self.Dh_form) if self.Dh_form is not None else D
+
     def rates(self) -> StepRates:
         """D, dE_b/dt, dE_p/dt and dE_c/dt at X^n along the computed v^n."""
         dEc = 0.0
@@ -618,14 +696,18 @@ class MembraneSolver:
         # exactly 0 while the feedback is off (div_G v = 0 then holds to round-off only)
         s = float(self.area_source.value)
         area_power = self.scalar(self.tension_work_form) if s else 0.0
-        return StepRates(D=self.scalar(self.D_form), dEb=self.scalar(self.dEb_form),
-                         dEp=self.scalar(self.dEp_form), dEc=dEc, area_power=area_power)
+        D_h = self.scalar(self.Dh_form) if self.Dh_form is not None else 0.0
+        return StepRates(D=self.scalar(self.D_form) + D_h, dEb=self.scalar(self.dEb_form),
+                         dEp=self.scalar(self.dEp_form), dEc=dEc, area_power=area_power,
+                         D_h=D_h)
 
     def energies(self) -> dict[str, float]:
         area = self.scalar(self.area_form)
         vol = self.scalar(self.vol_form)
+        if self.reduced_volume and self.volume0 is None:
+            self.volume0 = vol
         return {"area": area, "volume": vol, "E_b": self.scalar(self.Eb_form),
-                "E_p": fpr.pressure_jump(self.gamma) * vol}
+                "E_p": fos.osmotic_energy(self.p0, self.reduced_volume, self.volume0, vol)}
 
     def move(self, dt: float) -> None:
         """Lagrangian update of every geometry node: X^{n+1} = X^n + dt v^n."""

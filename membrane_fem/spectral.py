@@ -54,10 +54,23 @@ def coefficient(coeffs: np.ndarray, l: int, m: int) -> float:
     return float(coeffs[l * l + l + m])
 
 
-def growth_rate_theory(l: int | np.ndarray, gamma: float) -> np.ndarray:
-    """Linear growth rate sigma_l = l(l+1)/4 (8 pi Gamma - l(l+1)/2) in units 1/t_c."""
+def viscous_drag(l: int | np.ndarray) -> np.ndarray:
+    """zeta_l = 4 (l-1)(l+2) / (l(l+1)) (units mu): the surface-viscous drag of a normal rate of
+    Y_lm under incompressibility (docs/formulation.md, "Linear theory")."""
+    l = np.asarray(l, dtype=float)
+    return 4.0 * (l - 1.0) * (l + 2.0) / (l * (l + 1.0))
+
+
+def growth_rate_theory(l: int | np.ndarray, gamma: float,
+                       permeability: float = np.inf) -> np.ndarray:
+    """Linear growth rate sigma_l = l(l+1)/4 (8 pi Gamma - l(l+1)/2) in units 1/t_c; with a
+    finite permeability L_p the drag zeta_l gains 1/L_p: sigma_l zeta_l / (zeta_l + 1/L_p)."""
     x = np.asarray(l, dtype=float) * (np.asarray(l, dtype=float) + 1.0)
-    return x / 4.0 * (8.0 * np.pi * gamma - x / 2.0)
+    sigma = x / 4.0 * (8.0 * np.pi * gamma - x / 2.0)
+    if not np.isfinite(permeability):
+        return sigma
+    zeta = viscous_drag(l)
+    return sigma * zeta / (zeta + 1.0 / permeability)
 
 
 def fit_rate(t: np.ndarray, amplitude: np.ndarray) -> float:

@@ -9,6 +9,7 @@ checkpoint (membrane_fem/checkpoint.py) stores it next to this state's fields, a
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 
@@ -70,10 +71,12 @@ class State:
     counters: Counters = dataclasses.field(default_factory=Counters)
 
     def checkpoint(self, *, dt_trial: float, area0: float, rows: int, frames: int, order: int,
-                   wall: float) -> dict[str, Any]:
-        """The scalars of a checkpoint of this state (the names of checkpoint.npz)."""
+                   wall: float, volume0: float | None = None) -> dict[str, Any]:
+        """The scalars of a checkpoint of this state (the names of checkpoint.npz; volume0
+        is NaN without solute)."""
         c = self.counters
         return {"step": self.step, "t": self.t, "dt_trial": dt_trial, "area0": area0,
+                "volume0": math.nan if volume0 is None else volume0,
                 "solves": c.solves, "max_intersections": c.max_intersections, "rows": rows,
                 "frames": frames, "segment": self.resumes, "order": order,
                 "remesh_h": self.remesh_h, "remeshes": c.remeshes, "wall": wall,

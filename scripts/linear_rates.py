@@ -8,6 +8,10 @@ physics"):
 ./mf python scripts/linear_rates.py --guard --out docs/benchmarks/dt_guard.json
 --doc docs/robustness.md
 
+``--permeation``: the same checks with finite permeability (docs/formulation.md, "With
+permeability"):
+./mf python scripts/linear_rates.py --permeation --out docs/benchmarks/linear_rates_permeation.json
+
 The cases: membrane_fem.bench.linear_rates.
 """
 
@@ -25,8 +29,10 @@ def main() -> None:
     ap.add_argument("--guard", action="store_true", help="the accuracy guard's measurements")
     ap.add_argument("--doc", type=Path, default=None,
                     help="with --guard: the page whose dt-guard table is rewritten")
+    ap.add_argument("--permeation", action="store_true",
+                    help="the rates with finite permeability")
     args = ap.parse_args()
-    linear_rates.main(args.out, args.doc, guard_run=args.guard)
+    linear_rates.main(args.out, args.doc, guard_run=args.guard, permeation=args.permeation)
 
 
 if __name__ == "__main__":

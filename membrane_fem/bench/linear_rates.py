@@ -4,6 +4,9 @@ Gamma = 0 decay of single modes l = 2, 3, 4 on 412 and 800 vertices; Gamma = 1 g
 l = 3..6 at dt and dt/2 with the Richardson value; the fastest degree from noise at Gamma = 0.5
 (:func:`rates`).
 
+:func:`permeation_rates`: the same cases with finite permeability L_p, against
+sigma_l(L_p) = sigma_l zeta_l L_p / (1 + zeta_l L_p) (docs/formulation.md, "With permeability").
+
 :func:`guard`: the measured rate of the l = 3 mode at Gamma = 0.5 against sigma dt for both
 schemes, and the ``growth`` scene at dt = 0.1 against dt = 0.001, behind the accuracy guard
 (docs/robustness.md, "Steps too long for the physics"), with the table between the dt-guard
@@ -121,10 +124,45 @@ def noise_rates() -> dict:
     return out
 
 
-def main(out: Path, guard_doc: Path | None = None, *, guard_run: bool = False) -> None:
-    """``scripts/linear_rates.py``: the rates to ``out``, or with ``guard_run`` the guard's
-    measurements (and its table in ``guard_doc``)."""
+def permeation_rates() -> dict:
+    """Gamma = 0 decay (l = 2, 3; L_p = 0.1, 1) at |sigma| dt = 0.005 on 412 and 800 vertices
+    and at dt/2 on 800; Gamma = 1 growth (l = 3, 4; L_p = 0.3, 3) at the core test's sigma dt,
+    dt and dt/2 on 412 vertices with the Richardson value (tests/test_permeation.py)."""
+    out = {"relaxation": [], "growth_gamma1": []}
+    for L in (0.1, 1.0):
+        for l in (2, 3):
+            th = float(growth_rate_theory(l, 0.0, L))
+            dt = 0.005 / abs(th)
+            keys = {"membrane": {"permeability": L}}
+            err = {str(nv): mode_rate(l, 0.0, dt, nv, 30, 5, **keys)[0] / th - 1
+                   for nv in (412, 800)}
+            err["800_half_dt"] = mode_rate(l, 0.0, dt / 2, 800, 60, 10, **keys)[0] / th - 1
+            out["relaxation"].append({"l": l, "permeability": L, "dt": dt, "theory": th,
+                                      "rel_error": err})
+            print(out["relaxation"][-1], flush=True)
+    for L in (0.3, 3.0):
+        for l in (3, 4):
+            th = float(growth_rate_theory(l, 1.0, L))
+            dt = 4e-4 * float(growth_rate_theory(l, 1.0)) / th
+            keys = {"membrane": {"permeability": L}}
+            r1 = mode_rate(l, 1.0, dt, 412, 20, 3, 1e-3, **keys)[0]
+            r2 = mode_rate(l, 1.0, dt / 2, 412, 40, 6, 1e-3, **keys)[0]
+            rx = 2 * r2 - r1
+            out["growth_gamma1"].append({"l": l, "permeability": L, "vertices": 412, "dt": dt,
+                                         "theory": th, "rates": [r1, r2, rx],
+                                         "rel_error": [r1 / th - 1, r2 / th - 1, rx / th - 1]})
+            print(out["growth_gamma1"][-1], flush=True)
+    return out
+
+
+def main(out: Path, guard_doc: Path | None = None, *, guard_run: bool = False,
+         permeation: bool = False) -> None:
+    """``scripts/linear_rates.py``: the rates to ``out``, with ``permeation`` those with finite
+    permeability, or with ``guard_run`` the guard's measurements (and its table in
+    ``guard_doc``)."""
     if guard_run:
         guard(out, guard_doc)
+    elif permeation:
+        write(permeation_rates(), out)
     else:
         write(rates(), out)

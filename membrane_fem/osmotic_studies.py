@@ -1,0 +1,260 @@
+"""The studies beyond the paper: collapse with trapped solute (arrest over a (Gamma, v*) grid)
+and with finite permeability (t_b against L_p).
+
+Both run resumable job folders through :func:`membrane_fem.sweep.run` (one ``gamma_<G>``
+folder per Gamma under ``DIR/vstar_<v*>`` or ``DIR/Lp_<L_p>``), so a cluster job array can take
+one folder per task, and read them back into JSON tables and figures:
+
+    arrest_run(scene, gammas, v_stars, out, ...)      -> DIR/vstar_<v>/gamma_<G>
+    arrest_collect(out)                                -> final V/V_0, reduced volume, [p], ...
+    permeation_run(scene, gamma, permeabilities, out) -> DIR/Lp_<L>/gamma_<G>
+    permeation_collect(out)                            -> t_b(L_p) against the linear theory
+
+Units R = kappa_b = mu = 1; L_p in R^2 / mu (docs/formulation.md, "Trapped solute and
+permeability").
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from membrane_fem import analysis, spectral, sweep
+from membrane_fem.analysis.series import status_of
+from membrane_fem.pictures import cut_normal, frame_files, load_frame, polydata
+
+#: The volume is arrested once it stays within this fraction of V_0 of its final value.
+ARREST_BAND = 0.01
+
+
+def vstar_folder(out: Path, v_star: float) -> Path:
+    return Path(out) / f"vstar_{v_star:g}"
+
+
+def permeability_folder(out: Path, permeability: float) -> Path:
+    return Path(out) / ("Lp_inf" if math.isinf(permeability) else f"Lp_{permeability:g}")
+
+
+def arrest_run(scene: str, gammas: list[float], v_stars: list[float], out: Path, *,
+               t_end_scale: float | None, sets: list[str] | None = None,
+               ranks: int = 1) -> int:
+    """Every (Gamma, v*) run of the grid (finished folders skipped, others resumed)."""
+    worst = 0
+    for v in v_stars:
+        worst = max(worst, sweep.run(scene, gammas, vstar_folder(out, v), ranks=ranks,
+                                     t_end_scale=t_end_scale,
+                                     sets=[f"osmotic.reduced_volume={v:g}", *(sets or [])]))
+    return worst
+
+
+def permeation_run(scene: str, gamma: float, permeabilities: list[float], out: Path, *,
+                   sets: list[str] | None = None, ranks: int = 1) -> int:
+    """Every L_p's run to first contact (t_b) at one Gamma."""
+    worst = 0
+    for L in permeabilities:
+        keys = [f"membrane.permeability={'inf' if math.isinf(L) else f'{L:g}'}",
+                "time.stop_at_contact=true", *(sets or [])]
+        worst = max(worst, sweep.run(scene, [gamma], permeability_folder(out, L), ranks=ranks,
+                                     sets=keys))
+    return worst
+
+
+def free_energy(ts: dict[str, np.ndarray]) -> np.ndarray:
+    """F = E_b + E_p + E_c of every row."""
+    return ts["E_b"] + ts["E_p"] + ts.get("E_c", 0.0 * ts["E_b"])
+
+
+def energy_record(ts: dict[str, np.ndarray]) -> dict:
+    """How far F rises anywhere: the largest rise of one step against the energy that step
+    dissipates (D dt, the scheme's own measure) and where; the largest rise against |F| (the
+    round-off of F is ~1e-13 |F|: membrane_fem.model.ENERGY_ROUNDOFF); all rises against the
+    whole decrease."""
+    F = free_energy(ts)
+    dF = np.diff(F)
+    dissipated = ts["D"][:-1] * ts["dt"][1:]
+    rise = np.maximum(dF, 0.0)
+    k = int(np.argmax(rise / np.maximum(dissipated, 1e-300)))
+    return {"F_start": float(F[0]), "F_end": float(F[-1]),
+            "steps_with_a_rise": int(np.count_nonzero(dF > 0)), "steps": len(dF),
+            "max_rise_over_step_dissipation": float(rise[k] / dissipated[k]) if rise[k] else 0.0,
+            "max_rise_t": float(ts["t"][k + 1]),
+            "largest_rise_over_F": float(rise.max() / max(abs(F).max(), 1e-300)),
+            "rises_over_decrease": float(rise.sum() / max(F[0] - F[-1], 1e-300))}
+
+
+def arrest_row(folder: Path, v_star: float) -> dict:
+    """One run of the grid: where its volume and shape ended and when it arrested."""
+    g = float(folder.name[6:])
+    row = {"gamma": g, "v_star": v_star, "folder": str(folder), "status": status_of(folder)}
+    if not (folder / "timeseries.csv").exists():
+        return row
+    ts = analysis.read_timeseries(folder)
+    t, vol, area = ts["t"], ts["volume"], ts["area"]
+    v0 = vol[0]
+    ratio = vol / v0
+    reduced = 6.0 * math.sqrt(math.pi) * vol / area**1.5
+    outside = np.flatnonzero(np.abs(ratio - ratio[-1]) > ARREST_BAND)
+    t_arrest = float(t[outside[-1] + 1]) if len(outside) and outside[-1] + 1 < len(t) else None
+    tenth = np.flatnonzero(t >= 0.9 * t[-1])[0]
+    p0 = 16.0 * math.pi * g
+    row.update({
+        "t_end": float(t[-1]), "steps": int(ts["step"][-1]),
+        "volume_ratio_end": float(ratio[-1]), "volume_ratio_min": float(ratio.min()),
+        "reduced_volume_start": float(reduced[0]), "reduced_volume_end": float(reduced[-1]),
+        "pressure_ratio_end": float(ts["pressure_jump"][-1] / p0),
+        "D_end": float(ts["D"][-1]), "D_max": float(ts["D"].max()),
+        "volume_change_last_tenth": float(ratio[-1] - ratio[tenth]),
+        "t_arrest": t_arrest, "t_b": analysis.buckling_time(ts),
+        "contact_at_end": bool(ts.get("contact_flagged", np.zeros(1))[-1] > 0),
+        "free_energy": energy_record(ts)})
+    return row
+
+
+def arrest_collect(out: Path) -> dict:
+    """The table of every ``vstar_*/gamma_*`` folder of ``out``."""
+    rows = []
+    for vdir in sorted(Path(out).glob("vstar_*"), key=lambda p: float(p.name[6:])):
+        for folder in sorted(vdir.glob("gamma_*"), key=lambda p: float(p.name[6:])):
+            rows.append(arrest_row(folder, float(vdir.name[6:])))
+    return {"runs": rows, "arrest_band": ARREST_BAND}
+
+
+def sigma_max(gamma: float, permeability: float) -> tuple[float, int]:
+    """The fastest linear rate and its degree at (Gamma, L_p)."""
+    rates = [(float(spectral.growth_rate_theory(l, gamma, permeability)), l)
+             for l in range(2, 80)]
+    return max(rates)
+
+
+def permeation_collect(out: Path) -> dict:
+    """t_b of every ``Lp_*`` folder against the linear theory: with the same e-foldings
+    sigma_max t_b as the impermeable run, t_b(L_p) = t_b(inf) sigma_max(inf) / sigma_max(L_p)."""
+    rows = []
+    for d in Path(out).glob("Lp_*"):
+        L = math.inf if d.name == "Lp_inf" else float(d.name[3:])
+        for folder in d.glob("gamma_*"):
+            g = float(folder.name[6:])
+            row = {"permeability": L, "gamma": g, "folder": str(folder),
+                   "status": status_of(folder)}
+            if (folder / "timeseries.csv").exists():
+                ts = analysis.read_timeseries(folder)
+                row["t_b"] = analysis.buckling_time(ts)
+                row["steps"] = int(ts["step"][-1])
+            row["sigma_max"], row["l_max"] = sigma_max(g, L)
+            rows.append(row)
+    rows.sort(key=lambda r: r["permeability"])
+    ref = next((r for r in rows if math.isinf(r["permeability"]) and r.get("t_b")), None)
+    for r in rows:
+        r["zeta_l_max"] = float(spectral.viscous_drag(r["l_max"]))
+        if ref is not None:
+            r["t_b_theory"] = ref["t_b"] * ref["sigma_max"] / r["sigma_max"]
+            if r.get("t_b"):
+                r["t_b_over_theory"] = r["t_b"] / r["t_b_theory"]
+    # the crossover: the permeation drag 1/L_p equals the viscous drag of the fastest mode
+    crossover = None
+    if ref is not None:
+        crossover = 1.0 / float(spectral.viscous_drag(ref["l_max"]))
+    for r in rows:  # strict JSON has no infinity
+        if math.isinf(r["permeability"]):
+            r["permeability"] = "inf"
+    return {"runs": rows, "crossover_permeability": crossover}
+
+
+def arrest_figure(table: dict, path: Path, shapes: Path | None = None) -> None:
+    """V(t)/V_0 of every run (log time; dashed: v*); with ``shapes``, a pyvista grid of the
+    final shapes (rows v*, columns Gamma, each with its cut half)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [r for r in table["runs"] if "volume_ratio_end" in r]
+    vs = sorted({r["v_star"] for r in runs})
+    gs = sorted({r["gamma"] for r in runs})
+    colours = {v: f"C{i}" for i, v in enumerate(vs)}
+    styles = dict(zip(gs, ["-", "--", ":", "-."], strict=False))
+    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    for r in runs:
+        ts = analysis.read_timeseries(r["folder"])
+        ax.semilogx(ts["t"][1:], ts["volume"][1:] / ts["volume"][0], styles[r["gamma"]],
+                    color=colours[r["v_star"]], lw=1.2,
+                    label=f"$\\Gamma$ = {r['gamma']:g}, $v^*$ = {r['v_star']:g}")
+    for v in vs:
+        ax.axhline(v, color=colours[v], lw=0.6, ls=(0, (1, 3)))
+    ax.set_xlabel(r"$t / t_c$")
+    ax.set_ylabel(r"$V / V_0$")
+    ax.legend(fontsize=7, ncol=len(vs), loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    if shapes is not None:
+        shapes_figure(runs, gs, vs, shapes)
+
+
+def shapes_figure(runs: list[dict], gs: list[float], vs: list[float], path: Path) -> None:
+    """The final shape of each run, rows v*, columns Gamma, whole and cut."""
+    import pyvista as pv
+
+    pv.OFF_SCREEN = True
+    p = pv.Plotter(off_screen=True, shape=(len(vs), 2 * len(gs)),
+                   window_size=(360 * 2 * len(gs), 340 * len(vs)), border=False)
+    p.set_background("white")
+    style = dict(color="#d9a05b", smooth_shading=True, specular=0.3)
+    for r in runs:
+        i, j = vs.index(r["v_star"]), gs.index(r["gamma"])
+        frame = load_frame(frame_files(r["folder"])[-1])
+        surf = polydata(frame["x"], frame["cells"])
+        normal = cut_normal(frame["x"])
+        centre = frame["x"].mean(axis=0)
+        for k, half in enumerate((surf, surf.clip(normal=normal, origin=centre, invert=True))):
+            p.subplot(i, 2 * j + k)
+            p.add_mesh(half, **style)
+            if k == 0:
+                p.add_text(f"G={r['gamma']:g} v*={r['v_star']:g}\nV/V0={r['volume_ratio_end']:.3f}"
+                           f" t={frame['t']:.3g}", font_size=9, color="black")
+            side = -1.0 if k == 0 else 1.0
+            p.camera.focal_point = centre
+            p.camera.position = centre + side * 4.0 * normal
+            p.camera.up = np.cross(normal, [1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else [0, 0, 1]
+            p.camera.parallel_projection = True
+            p.camera.parallel_scale = 1.25
+    p.screenshot(str(path))
+    p.close()
+
+
+def permeation_figure(table: dict, path: Path) -> None:
+    """t_b against L_p: the runs, the linear-theory prediction, the viscous and hydraulic
+    limits and the crossover."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [r for r in table["runs"] if r.get("t_b")]
+    ref = next((r for r in runs if math.isinf(float(r["permeability"]))), None)
+    finite = [r for r in runs if math.isfinite(float(r["permeability"]))]
+    fig, ax = plt.subplots(figsize=(5.0, 3.8))
+    L = np.array([float(r["permeability"]) for r in finite])
+    ax.loglog(L, [r["t_b"] for r in finite], "o", label="measured (first contact)")
+    if ref is not None:
+        g = ref["gamma"]
+        ll = np.geomspace(L.min() / 2, L.max() * 2, 60)
+        theory = [ref["t_b"] * ref["sigma_max"] / sigma_max(g, x)[0] for x in ll]
+        ax.loglog(ll, theory, "-", color="0.3", lw=1,
+                  label=r"linear theory $t_b(\infty)\,\sigma_{max}(\infty)/\sigma_{max}(L_p)$")
+        ax.axhline(ref["t_b"], color="C1", lw=0.8, ls="--",
+                   label=f"impermeable limit $t_b$ = {ref['t_b']:.4g}")
+        zeta = ref["zeta_l_max"]
+        ax.loglog(ll, ref["t_b"] / (zeta * ll), ":", color="C2", lw=1,
+                  label=r"hydraulic limit $t_b(\infty)/(\zeta_\ell L_p)$")
+        ax.axvline(table["crossover_permeability"], color="0.6", lw=0.6)
+        ax.set_title(f"$\\Gamma$ = {g:g}: crossover $L_p = 1/\\zeta_{{{ref['l_max']}}}$ = "
+                     f"{table['crossover_permeability']:.3g} $R^2/\\mu$", fontsize=9)
+    ax.set_xlabel(r"$L_p\ /\ (R^2/\mu)$")
+    ax.set_ylabel(r"$t_b / t_c$")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
