@@ -84,7 +84,7 @@ class BlockPreconditioner:
 
     # -- index sets -----------------------------------------------------------------------
     def _field_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Global rows of v, lambda, kappa and the six multipliers (owned by this rank)."""
+        """Global rows of v, lambda, kappa and the border multipliers (owned by this rank)."""
         s = self.solver
         rs = s._row_start
         rows = [(s.vel_rows + rs).astype(PETSc.IntType)]
@@ -97,7 +97,7 @@ class BlockPreconditioner:
                         .astype(PETSc.IntType) + rs)
             mask.destroy()
         last = self.comm.size - 1
-        mult = (np.arange(s.N, s.N + 6, dtype=PETSc.IntType) if self.comm.rank == last
+        mult = (np.arange(s.N, s.N + s.nborder, dtype=PETSc.IntType) if self.comm.rank == last
                 else np.zeros(0, dtype=PETSc.IntType))
         return rows[0], rows[1], rows[2], mult
 
@@ -152,9 +152,12 @@ class BlockPreconditioner:
             modes.append(np.cross(e, x).ravel())
         return np.stack(modes, axis=1)
 
-    def _schur_tension(self, dt: float, modes: np.ndarray) -> PETSc.Mat:
+    def _schur_tension(self, dt: float, modes: np.ndarray, dvel: np.ndarray) -> PETSc.Mat:
         """The approximate inverse of the (lambda, mu) Schur complement, assembled in the
-        split's numbering (the Q dofs, then the six multipliers on the last rank)."""
+        split's numbering (the Q dofs, then the border multipliers on the last rank). With the
+        solute law's pressure row (z^T v - dp / (dt [p]') = ...) its entry is 1 / S_pp,
+        S_pp = -1 / (dt [p]') - z^T diag(S_p,vv)^-1 z (``dvel``: that diagonal on the owned
+        velocity rows)."""
         s = self.solver
         c = 0.5 * s.kappa_b
         self._Kp.zeroEntries()
@@ -178,24 +181,34 @@ class BlockPreconditioner:
         K.destroy()
         mi.destroy()
         # G = r^T M r from the solver's mass-weighted rigid columns (int r_k . w)
-        zc = np.stack(s._geometry_vectors[0], axis=1)[: len(modes)]
+        cols_z = s._geometry_vectors[0]
+        zc = np.stack(cols_z[:6], axis=1)[: len(modes)]
         G = self.comm.allreduce(modes.T @ zc, op=MPI.SUM)
+        nb = s.nborder
+        s_pp = 0.0
+        if s.implicit_pressure:
+            z = cols_z[6][: len(dvel)]
+            s_pp = -1.0 / (dt * s._dp_dv) - self.comm.allreduce(float(np.sum(z * z / dvel)),
+                                                                 op=MPI.SUM)
         last = self.comm.size - 1
         extra = 0
         if self.comm.rank == last:
-            extra = 6
-            idx = np.arange(nq, nq + 6, dtype=PETSc.IntType)
-            rows.append(np.repeat(idx, 6))
-            cols.append(np.tile(idx, 6))
+            extra = nb
+            idx = np.arange(nq, nq + nb, dtype=PETSc.IntType)
+            rows.append(np.repeat(idx, nb))
+            cols.append(np.tile(idx, nb))
             # fixed modes: -gamma_r mu G^-1; a free mode's multiplier row is 1 mu_k = 0
             fixed = s.fixed_modes
-            ginv = np.diag(np.where(fixed, 0.0, 1.0))
+            ginv = np.zeros((nb, nb))
+            ginv[:6, :6] = np.diag(np.where(fixed, 0.0, 1.0))
             ginv[np.ix_(fixed, fixed)] = -REGULARISATION * s.mu * np.linalg.inv(
                 G[np.ix_(fixed, fixed)])
+            if s.implicit_pressure:
+                ginv[6, 6] = 1.0 / s_pp
             vals.append(ginv.ravel())
         P = PETSc.Mat().create(self.comm)
         n = (qe - qs) + extra
-        P.setSizes(((n, nq + 6), (n, nq + 6)))
+        P.setSizes(((n, nq + nb), (n, nq + nb)))
         P.setType(PETSc.Mat.Type.AIJ)
         P.setPreallocationCOO(np.concatenate(rows), np.concatenate(cols))
         P.setValuesCOO(np.concatenate(vals).astype(PETSc.ScalarType))
@@ -217,7 +230,10 @@ class BlockPreconditioner:
         pos_lm = (np.searchsorted(s_rows, np.concatenate([il, im])) + so).astype(PETSc.IntType)
         modes = self._rigid_modes()
         Sp = self._schur_kappa(pmat, is_k, is_s, pos_v)
-        Plm = self._schur_tension(dt, modes)
+        diag = Sp.getDiagonal()
+        dvel = diag.getArray(readonly=True)[pos_v - so].copy()
+        diag.destroy()
+        Plm = self._schur_tension(dt, modes, dvel)
         is_v, is_lm = self._is(pos_v, bs=3), self._is(pos_lm)
         near = []
         for j in range(modes.shape[1]):  # orthonormal near-nullspace of the velocity block

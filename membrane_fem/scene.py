@@ -333,10 +333,6 @@ def resolve(scene: dict[str, Any]) -> dict[str, Any]:
     if scene["osmotic.reduced_volume"] and g == 0:
         raise SceneError("osmotic.reduced_volume > 0 needs gamma > 0: the solute law scales the "
                          "initial pressure jump [p]_0 = 16 pi gamma, which is 0")
-    if scene["osmotic.reduced_volume"] and scene["solver.linear"] == "iterative":
-        raise SceneError("osmotic.reduced_volume > 0 needs solver.linear = \"lu\" or "
-                         "\"lagged\": the iterative solver's preconditioner has no block for "
-                         "the solute law's pressure row")
     if scene["time.stop_at_contact"] and not scene["contact.enabled"]:
         raise SceneError("time.stop_at_contact needs contact.enabled = true (first contact is "
                          "detected by the contact module's face flags)")

@@ -61,8 +61,6 @@ CROSS_RULES = [
      {"gamma": 0.0, "contact.enabled": True}),
     ("osmotic.reduced_volume > 0 needs gamma > 0",
      {"gamma": 0.0, "osmotic.reduced_volume": 0.5}),
-    ('osmotic.reduced_volume > 0 needs solver.linear = "lu" or "lagged"',
-     {"osmotic.reduced_volume": 0.5, "solver.linear": "iterative"}),
     ("contact.gap ≤ contact.cutoff / 2 when both are given",
      {"contact.enabled": True, "contact.gap": 0.1, "contact.cutoff": 0.15}),
 ]

@@ -160,9 +160,6 @@ class MembraneSolver:
         #: dp = dt [p]'(V^n) int v . n, a seventh border row and column (docs/formulation.md)
         self.implicit_pressure = bool(self.reduced_volume) and implicit
         self.nborder = 7 if self.implicit_pressure else 6
-        if self.implicit_pressure and linear == "iterative":
-            raise ValueError("the iterative solver does not take the solute law's pressure "
-                             "row (osmotic.reduced_volume > 0): use linear = 'lu' or 'lagged'")
         self._dp_dv = 0.0
         self.pressure_increment = 0.0
         self.kappa_b = float(kappa_b)

@@ -39,8 +39,6 @@ BAD = [
     (["--set", "osmotic.reduced_volume=-0.2"], "osmotic.reduced_volume must be"),
     (["--set", "osmotic.reduced_volume=nan"], "osmotic.reduced_volume must be"),
     (["--set", "osmotic.reduced_volume=0.5"], "needs gamma > 0"),
-    (["--set", "gamma=1", "--set", "osmotic.reduced_volume=0.5", "--set",
-      "solver.linear=iterative"], "needs solver.linear"),
     (["--set", "membrane.permeability=0"], "membrane.permeability must be"),
     (["--set", "membrane.permeability=-1"], "membrane.permeability must be"),
     (["--set", "membrane.permeability=nan"], "membrane.permeability must be"),

@@ -11,11 +11,11 @@ from membrane_fem import scene as sc
 from membrane_fem.simulation import Simulation
 
 
-def _run(nsteps: int = 20, **solver):
+def _run(nsteps: int = 20, tables: dict | None = None, **solver):
     s = sc.load({"gamma": 1.0, "mesh": {"vertices": 412},
                  "initial": {"kind": "mode", "l": 4, "amplitude": 1e-3},
                  "time": {"dt": 1.2e-3, "t_end": 1.2e-3 * nsteps, "scheme": "euler"},
-                 "output": {"shapes": False}, "solver": solver})
+                 "output": {"shapes": False}, "solver": solver, **(tables or {})})
     sim = Simulation(s)
     rows = sim.run(None, progress=False)
     return rows, dict(sim.solver.stats)
@@ -45,6 +45,16 @@ def test_iterative_follows_lu_over_20_growth_steps(lu_rows):
     _agree(lu_rows, rows, 1e-8)
     assert st["factorisations"] < st["solves"] / 2, st  # the preconditioner is reused
     assert st["iterations"] > 5 * st["solves"], st  # it really iterates
+
+
+def test_iterative_with_solute_and_permeation_follows_lu():
+    """The solute law's pressure row (its own entry in the (lambda, mu) block) and the free
+    translations of finite permeability: the LU trajectory to 1e-8 over 8 steps."""
+    tables = {"osmotic": {"reduced_volume": 0.8}, "membrane": {"permeability": 0.5}}
+    lu, _ = _run(nsteps=8, tables=tables, linear="lu")
+    rows, st = _run(nsteps=8, tables=tables, linear="iterative")
+    _agree(lu, rows, 1e-8)
+    assert st["iterations"] > 5 * st["solves"], st
 
 
 def test_the_velocity_block_solver_is_an_option(lu_rows):

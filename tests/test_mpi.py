@@ -35,8 +35,11 @@ CONTROLLED = ["--set", "time.scheme=extrapolated", "--set", "time.tolerance=0.1"
                          [(["--set", "time.scheme=euler"], 9, 1e-8), ([], 9, 1e-8),
                           (["--set", "time.scheme=euler", "--set", "solver.linear=iterative"], 9,
                            1e-8),
+                          (["--set", "osmotic.reduced_volume=0.8",
+                            "--set", "membrane.permeability=0.3"], 9, 1e-8),
                           pytest.param(CONTROLLED, None, 1e-8, marks=pytest.mark.slow)],
-                         ids=["euler", "bdf2", "iterative", "error_controlled"])
+                         ids=["euler", "bdf2", "iterative", "solute_permeation",
+                              "error_controlled"])
 def test_two_ranks_match_serial(tmp_path, extra, nrows, rtol):
     env = dict(os.environ, PYTHONWARNINGS="ignore")
     cmd = [sys.executable, "-m", "membrane_fem.cli", *ARGS, *extra]

@@ -124,3 +124,23 @@ def test_instant_budget_closes_with_solute_and_permeation(tmp_path):
     budget = _budget(out)
     assert len(budget) == 4 and all(b["D"] > 0 for b in budget)
     assert max(b["residual_over_D"] for b in budget) < 1e-10
+
+
+def test_pressure_increment_is_the_linearised_jump_at_the_new_volume():
+    """The seventh border row: dp = dt [p]'(V^n) int v . n (Euler), so the step's jump is
+    [p](V^n + dt int v . n) to first order; without solute there is no such row."""
+    sim, _ = _growth(**{"osmotic.reduced_volume": 0.8, "time.scheme": "euler"})
+    s = sim.model.solver
+    assert s.nborder == 7 and s.implicit_pressure
+    s.solve()
+    vol = s.scalar(s.vol_form)
+    rate = s.scalar(fem.form(ufl.dot(s.v, fg.normal(s.mesh)) * s.dx))
+    dt = float(s.dt_c.value)
+    slope = fos.osmotic_stiffness(s.p0, 0.8, s.volume0, vol)
+    assert s.pressure_increment == pytest.approx(dt * slope * rate, rel=1e-8)
+    h = 1e-6 * vol
+    numeric = (fos.osmotic_pressure(s.p0, 0.8, s.volume0, vol + h)
+               - fos.osmotic_pressure(s.p0, 0.8, s.volume0, vol - h)) / (2 * h)
+    assert slope == pytest.approx(numeric, rel=1e-7)
+    base, _ = _growth(**{"time.scheme": "euler"})
+    assert base.model.solver.nborder == 6 and base.model.solver.pressure_increment == 0.0
