@@ -83,7 +83,8 @@ KEYS: dict[str, Key] = {
     "initial.lmax": Key(int, 0, lambda n: n >= 0, ">= 0 (0: the mesh's resolution)",
                         doc="highest noise degree (0: the largest l with (l+1)^2 <= "
                             "vertices / 4)"),
-    "membrane.permeability": Key(float, math.inf, lambda L: L > 0.0, "a number > 0 (inf: none)",
+    "membrane.permeability": Key(float, math.inf, lambda L: L > 0.0,
+                                 "a number > 0 (inf: no hydraulic resistance)",
                                  doc="hydraulic permeability L_p (units R^2 / mu): the normal "
                                      "velocity permeates the membrane and dissipates "
                                      "int (v.n)^2 / L_p; inf: the paper's limit, the "

@@ -149,7 +149,8 @@ class MembraneSolver:
         if not 0.0 <= reduced_volume < 1.0:
             raise ValueError(f"reduced_volume must be in [0, 1), not {reduced_volume!r}")
         if not permeability > 0.0:
-            raise ValueError(f"permeability must be > 0 (inf: none), not {permeability!r}")
+            raise ValueError("permeability must be > 0 (inf: no hydraulic resistance), "
+                             f"not {permeability!r}")
         self.reduced_volume = float(reduced_volume)
         self.permeability = float(permeability)
         #: the initial volume V_0 of the solute law (set by the first pressure update if None)
