@@ -97,7 +97,8 @@ class Membrane:
             refactor_iterations=scene["solver.refactor_iterations"],
             assembly=scene["solver.assembly"],
             reduced_volume=scene["osmotic.reduced_volume"],
-            permeability=scene["membrane.permeability"])
+            permeability=scene["membrane.permeability"],
+            implicit_pressure=scene["osmotic.implicit"])
         self.inversion = InversionCheck(self.mesh)
         ninv = self.inversion.count()
         if ninv:

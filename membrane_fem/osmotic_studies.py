@@ -72,6 +72,8 @@ def energy_record(ts: dict[str, np.ndarray]) -> dict:
     round-off of F is ~1e-13 |F|: membrane_fem.model.ENERGY_ROUNDOFF); all rises against the
     whole decrease."""
     F = free_energy(ts)
+    if len(F) < 2:
+        return {"F_start": float(F[0]), "F_end": float(F[-1]), "steps": 0}
     dF = np.diff(F)
     dissipated = ts["D"][:-1] * ts["dt"][1:]
     rise = np.maximum(dF, 0.0)
@@ -104,6 +106,7 @@ def arrest_row(folder: Path, v_star: float) -> dict:
         "volume_ratio_end": float(ratio[-1]), "volume_ratio_min": float(ratio.min()),
         "reduced_volume_start": float(reduced[0]), "reduced_volume_end": float(reduced[-1]),
         "pressure_ratio_end": float(ts["pressure_jump"][-1] / p0),
+        "pressure_end": float(ts["pressure_jump"][-1]),
         "D_end": float(ts["D"][-1]), "D_max": float(ts["D"].max()),
         "volume_change_last_tenth": float(ratio[-1] - ratio[tenth]),
         "t_arrest": t_arrest, "t_b": analysis.buckling_time(ts),
@@ -202,24 +205,34 @@ def shapes_figure(runs: list[dict], gs: list[float], vs: list[float], path: Path
                    window_size=(360 * 2 * len(gs), 340 * len(vs)), border=False)
     p.set_background("white")
     style = dict(color="#d9a05b", smooth_shading=True, specular=0.3)
+    frames = {r["folder"]: load_frame(frame_files(r["folder"])[-1]) for r in runs}
+    # one scale for every panel: the longest half-length, with a margin (panels are 360 x 340)
+    reach = max(float(np.abs(f["x"] - f["x"].mean(axis=0)).max()) for f in frames.values())
     for r in runs:
         i, j = vs.index(r["v_star"]), gs.index(r["gamma"])
-        frame = load_frame(frame_files(r["folder"])[-1])
+        frame = frames[r["folder"]]
         surf = polydata(frame["x"], frame["cells"])
-        normal = cut_normal(frame["x"])
         centre = frame["x"].mean(axis=0)
-        for k, half in enumerate((surf, surf.clip(normal=normal, origin=centre, invert=True))):
+        c = frame["x"] - centre
+        axes = np.linalg.eigh(c.T @ c)[1]  # short, middle, long principal axes
+        normal = cut_normal(frame["x"])  # the middle axis: the plane holds the long and short
+        half = surf.clip(normal=normal, origin=centre, invert=True)
+        outline = half.extract_feature_edges(boundary_edges=True, feature_edges=False,
+                                             manifold_edges=False)
+        for k, mesh in enumerate((surf, half)):
             p.subplot(i, 2 * j + k)
-            p.add_mesh(half, **style)
-            if k == 0:
+            p.add_mesh(mesh, **style)
+            if k == 1:
+                p.add_mesh(outline, color="black", line_width=2)
+            else:
                 p.add_text(f"G={r['gamma']:g} v*={r['v_star']:g}\nV/V0={r['volume_ratio_end']:.3f}"
                            f" t={frame['t']:.3g}", font_size=9, color="black")
-            side = -1.0 if k == 0 else 1.0
+            side = -1.0 if k == 0 else 1.0  # the cut half is seen from the cutting plane
             p.camera.focal_point = centre
             p.camera.position = centre + side * 4.0 * normal
-            p.camera.up = np.cross(normal, [1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else [0, 0, 1]
+            p.camera.up = axes[:, 0]  # the long axis horizontal
             p.camera.parallel_projection = True
-            p.camera.parallel_scale = 1.25
+            p.camera.parallel_scale = 1.1 * reach * 340 / 360
     p.screenshot(str(path))
     p.close()
 

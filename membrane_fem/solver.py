@@ -119,6 +119,8 @@ class MembraneSolver:
         permeability: L_p (units R^2 / mu; :mod:`forms.permeation`); inf: no hydraulic
             dissipation. Finite, it dissipates translations, which are then left free (only
             the three rotations are fixed).
+        implicit_pressure: With solute and ``implicit``: the jump at the new volume,
+            linearised, as a seventh border unknown; False: [p](V^n) explicit.
         dt: Time step (units t_c).
         curvature_degree: Degree of the curvature auxiliary (1 or 2).
         implicit: Treat the stiff bending part linearly implicitly (theta = 1) or explicitly.
@@ -142,7 +144,7 @@ class MembraneSolver:
                  implicit: bool = True, quadrature_degree: int = 4, kappa_b: float = 1.0,
                  mu: float = 1.0, linear: str = "lu", refactor_iterations: int = 8,
                  assembly: str = "native", reduced_volume: float = 0.0,
-                 permeability: float = math.inf) -> None:
+                 permeability: float = math.inf, implicit_pressure: bool = True) -> None:
         self.mesh = mesh
         self.comm = mesh.comm
         self.gamma = float(gamma)
@@ -159,7 +161,7 @@ class MembraneSolver:
         self.fixed_modes = np.array([not math.isfinite(self.permeability)] * 3 + [True] * 3)
         #: [p](V) linearly implicit (with the implicit bending): [p]^{n+1} = [p](V^n) + dp,
         #: dp = dt [p]'(V^n) int v . n, a seventh border row and column (docs/formulation.md)
-        self.implicit_pressure = bool(self.reduced_volume) and implicit
+        self.implicit_pressure = bool(self.reduced_volume) and implicit and implicit_pressure
         self.nborder = 7 if self.implicit_pressure else 6
         self._dp_dv = 0.0
         self.pressure_increment = 0.0

@@ -144,3 +144,6 @@ def test_pressure_increment_is_the_linearised_jump_at_the_new_volume():
     assert slope == pytest.approx(numeric, rel=1e-7)
     base, _ = _growth(**{"time.scheme": "euler"})
     assert base.model.solver.nborder == 6 and base.model.solver.pressure_increment == 0.0
+    explicit, _ = _growth(**{"osmotic.reduced_volume": 0.8, "osmotic.implicit": False,
+                             "time.scheme": "euler"})
+    assert explicit.model.solver.nborder == 6 and not explicit.model.solver.implicit_pressure
