@@ -132,8 +132,12 @@ def sigma_max(gamma: float, permeability: float) -> tuple[float, int]:
 
 
 def permeation_collect(out: Path) -> dict:
-    """t_b of every ``Lp_*`` folder against the linear theory: with the same e-foldings
-    sigma_max t_b as the impermeable run, t_b(L_p) = t_b(inf) sigma_max(inf) / sigma_max(L_p)."""
+    """t_b of every ``Lp_*`` folder against the linear theory (with the same e-foldings
+    sigma_max t_b as the impermeable run, t_b(L_p) = t_b(inf) sigma_max(inf) / sigma_max(L_p)) and
+    against one effective drag zeta of the whole collapse to contact,
+    t_b(L_p) = t_b(inf) (1 + 1 / (zeta L_p)) (``effective_drag``, fitted); each run's share of
+    the dissipation that is hydraulic, int D_h dt / int D dt, beside the 1 / (1 + zeta L_p) of
+    that model."""
     rows = []
     for d in Path(out).glob("Lp_*"):
         L = math.inf if d.name == "Lp_inf" else float(d.name[3:])
@@ -145,6 +149,9 @@ def permeation_collect(out: Path) -> dict:
                 ts = analysis.read_timeseries(folder)
                 row["t_b"] = analysis.buckling_time(ts)
                 row["steps"] = int(ts["step"][-1])
+                if "D_hydraulic" in ts and len(ts["t"]) > 1:  # trapezoidal integrals to the end
+                    row["hydraulic_fraction"] = float(np.trapezoid(ts["D_hydraulic"], ts["t"])
+                                                      / np.trapezoid(ts["D"], ts["t"]))
             row["sigma_max"], row["l_max"] = sigma_max(g, L)
             rows.append(row)
     rows.sort(key=lambda r: r["permeability"])
@@ -155,14 +162,27 @@ def permeation_collect(out: Path) -> dict:
             r["t_b_theory"] = ref["t_b"] * ref["sigma_max"] / r["sigma_max"]
             if r.get("t_b"):
                 r["t_b_over_theory"] = r["t_b"] / r["t_b_theory"]
-    # the crossover: the permeation drag 1/L_p equals the viscous drag of the fastest mode
-    crossover = None
+    # one effective drag for the whole collapse to contact: t_b = t_b(inf) (1 + 1/(zeta L_p)),
+    # fitted with slope -1 in log(t_b / t_b(inf) - 1) against log L_p, and the free slope
+    crossover, effective = None, None
     if ref is not None:
         crossover = 1.0 / float(spectral.viscous_drag(ref["l_max"]))
+        pts = [(r["permeability"], r["t_b"] / ref["t_b"] - 1.0) for r in rows
+               if r.get("t_b") and math.isfinite(r["permeability"]) and r["t_b"] > ref["t_b"]]
+        if len(pts) >= 2:
+            L, excess = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+            zeta = float(np.exp(-np.mean(excess + L)))
+            slope, _ = np.polyfit(L, excess, 1)
+            effective = {"zeta": zeta, "crossover_permeability": 1.0 / zeta,
+                         "free_slope": float(slope), "points": len(pts)}
+            for r in rows:
+                if math.isfinite(r["permeability"]):
+                    r["t_b_effective_drag"] = ref["t_b"] * (1.0 + 1.0 / (zeta * r["permeability"]))
+                    r["hydraulic_fraction_effective_drag"] = 1.0 / (1.0 + zeta * r["permeability"])
     for r in rows:  # strict JSON has no infinity
         if math.isinf(r["permeability"]):
             r["permeability"] = "inf"
-    return {"runs": rows, "crossover_permeability": crossover}
+    return {"runs": rows, "crossover_permeability": crossover, "effective_drag": effective}
 
 
 def arrest_figure(table: dict, path: Path, shapes: Path | None = None) -> None:
@@ -238,8 +258,8 @@ def shapes_figure(runs: list[dict], gs: list[float], vs: list[float], path: Path
 
 
 def permeation_figure(table: dict, path: Path) -> None:
-    """t_b against L_p: the runs, the linear-theory prediction, the viscous and hydraulic
-    limits and the crossover."""
+    """t_b against L_p: the runs, the linear-theory prediction, the one-drag model with its
+    viscous and hydraulic limits and the crossover."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -259,12 +279,16 @@ def permeation_figure(table: dict, path: Path) -> None:
                   label=r"linear theory $t_b(\infty)\,\sigma_{max}(\infty)/\sigma_{max}(L_p)$")
         ax.axhline(ref["t_b"], color="C1", lw=0.8, ls="--",
                    label=f"impermeable limit $t_b$ = {ref['t_b']:.4g}")
-        zeta = ref["zeta_l_max"]
-        ax.loglog(ll, ref["t_b"] / (zeta * ll), ":", color="C2", lw=1,
-                  label=r"hydraulic limit $t_b(\infty)/(\zeta_\ell L_p)$")
-        ax.axvline(table["crossover_permeability"], color="0.6", lw=0.6)
-        ax.set_title(f"$\\Gamma$ = {g:g}: crossover $L_p = 1/\\zeta_{{{ref['l_max']}}}$ = "
-                     f"{table['crossover_permeability']:.3g} $R^2/\\mu$", fontsize=9)
+        eff = table.get("effective_drag")
+        if eff:
+            z = eff["zeta"]
+            ax.loglog(ll, ref["t_b"] * (1.0 + 1.0 / (z * ll)), "--", color="C3", lw=1,
+                      label=f"one drag: $t_b(\\infty)(1 + 1/(\\zeta L_p))$, $\\zeta$ = {z:.2f}")
+            ax.loglog(ll, ref["t_b"] / (z * ll), ":", color="C2", lw=1,
+                      label=r"hydraulic limit $t_b(\infty)/(\zeta L_p)$")
+            ax.axvline(1.0 / z, color="0.6", lw=0.6)
+            ax.set_title(f"$\\Gamma$ = {g:g}: crossover $L_p = 1/\\zeta$ = {1.0 / z:.2f} "
+                         "$R^2/\\mu$", fontsize=9)
     ax.set_xlabel(r"$L_p\ /\ (R^2/\mu)$")
     ax.set_ylabel(r"$t_b / t_c$")
     ax.legend(fontsize=7)
