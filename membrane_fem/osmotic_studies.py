@@ -66,24 +66,42 @@ def free_energy(ts: dict[str, np.ndarray]) -> np.ndarray:
     return ts["E_b"] + ts["E_p"] + ts.get("E_c", 0.0 * ts["E_b"])
 
 
-def energy_record(ts: dict[str, np.ndarray]) -> dict:
-    """How far F rises anywhere: the largest rise of one step against the energy that step
-    dissipates (D dt, the scheme's own measure) and where; the largest rise against |F| (the
-    round-off of F is ~1e-13 |F|: membrane_fem.model.ENERGY_ROUNDOFF); all rises against the
-    whole decrease."""
-    F = free_energy(ts)
-    if len(F) < 2:
-        return {"F_start": float(F[0]), "F_end": float(F[-1]), "steps": 0}
+def _rises(F: np.ndarray, ts: dict[str, np.ndarray]) -> dict:
+    """How far an energy series rises: the steps with a rise, the largest rise against the
+    energy that step dissipates (D dt, the scheme's own measure) and against |F| (the round-off
+    of F is ~1e-13 |F|: membrane_fem.model.ENERGY_ROUNDOFF), and all rises against the whole
+    decrease."""
     dF = np.diff(F)
     dissipated = ts["D"][:-1] * ts["dt"][1:]
     rise = np.maximum(dF, 0.0)
     k = int(np.argmax(rise / np.maximum(dissipated, 1e-300)))
-    return {"F_start": float(F[0]), "F_end": float(F[-1]),
+    return {"start": float(F[0]), "end": float(F[-1]),
             "steps_with_a_rise": int(np.count_nonzero(dF > 0)), "steps": len(dF),
             "max_rise_over_step_dissipation": float(rise[k] / dissipated[k]) if rise[k] else 0.0,
             "max_rise_t": float(ts["t"][k + 1]),
             "largest_rise_over_F": float(rise.max() / max(abs(F).max(), 1e-300)),
             "rises_over_decrease": float(rise.sum() / max(F[0] - F[-1], 1e-300))}
+
+
+def energy_record(ts: dict[str, np.ndarray]) -> dict:
+    """The rises of F = E_b + E_p + E_c and of G = E_b + E_p + W_c, W_c the work of the contact
+    force (the rows' contact power dE_c = -<F_c, v> integrated by the trapezoidal rule). The
+    contact force is not the exact gradient of E_c (docs/analysis.md, "The budget in integral
+    form"), so G is the energy the dynamics dissipates; ``contact_energy_over_work`` is the
+    median of Delta E_c / Delta W_c over the steps where F rises."""
+    F = free_energy(ts)
+    if len(F) < 2:
+        return {"F": {"start": float(F[0]), "end": float(F[-1]), "steps": 0}}
+    dc = ts.get("dE_c", np.zeros_like(F))
+    work = np.concatenate([[0.0], np.cumsum(0.5 * (dc[:-1] + dc[1:]) * ts["dt"][1:])])
+    G = ts["E_b"] + ts["E_p"] + work
+    out = {"F": _rises(F, ts), "G": _rises(G, ts)}
+    up = np.flatnonzero(np.diff(F) > 0)
+    dw = np.diff(work)[up]
+    ok = dw != 0
+    out["contact_energy_over_work"] = (float(np.median(np.diff(ts["E_c"])[up][ok] / dw[ok]))
+                                       if ok.any() and "E_c" in ts else None)
+    return out
 
 
 def arrest_row(folder: Path, v_star: float) -> dict:

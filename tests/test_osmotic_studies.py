@@ -13,8 +13,8 @@ import pytest
 from membrane_fem import osmotic_studies as st
 from membrane_fem.spectral import growth_rate_theory
 
-COLUMNS = ["step", "t", "dt", "area", "volume", "E_b", "E_p", "E_c", "D", "pressure_jump",
-           "contact_flagged"]
+COLUMNS = ["step", "t", "dt", "area", "volume", "E_b", "E_p", "E_c", "dE_c", "D",
+           "pressure_jump", "contact_flagged"]
 
 
 def _folder(path, rows):
@@ -27,17 +27,18 @@ def _folder(path, rows):
 
 
 def _deflation(t, v_end, contact_at=None, rise_at=None):
-    """A volume decaying from 4 to 4 v_end, F decreasing as D dt except one rise."""
-    rows, F = [], 100.0
+    """A volume decaying from 4 to 4 v_end, F decreasing as D dt except one rise, which is a
+    jump of E_c that the contact force's work (dE_c = 0) does not make."""
+    rows, F, Ec = [], 100.0, 0.0
     for k, tk in enumerate(t):
         ratio = v_end + (1 - v_end) * math.exp(-tk / 0.05)
         D = 10.0 * math.exp(-tk / 0.05)
         dt = t[k] - t[k - 1] if k else 0.01
         F -= D * dt if k else 0.0
         if rise_at is not None and k == rise_at:
-            F += 1.5 * D * dt  # a net rise of D dt / 2
+            Ec += 1.5 * D * dt  # a net rise of D dt / 2
         rows.append({"step": k, "t": tk, "dt": dt, "area": 4 * math.pi, "volume": 4.0 * ratio,
-                     "E_b": F, "E_p": 0.0, "E_c": 0.0, "D": D,
+                     "E_b": F, "E_p": 0.0, "E_c": Ec, "dE_c": 0.0, "D": D,
                      "pressure_jump": 16 * math.pi * (1 - 0.75 / ratio) / 0.25,
                      "contact_flagged": int(contact_at is not None and tk >= contact_at)})
     return rows
@@ -53,9 +54,10 @@ def test_arrest_row_reads_the_final_volume_the_arrest_and_the_energy(tmp_path):
     assert row["t_arrest"] == pytest.approx(0.05 * math.log(22.0), abs=0.006)
     assert row["pressure_ratio_end"] == pytest.approx((1 - 0.75 / 0.78) / 0.25, rel=1e-6)
     fe = row["free_energy"]
-    assert fe["steps_with_a_rise"] == 1 and fe["max_rise_t"] == pytest.approx(t[40])
+    assert fe["F"]["steps_with_a_rise"] == 1 and fe["F"]["max_rise_t"] == pytest.approx(t[40])
     # against the energy the step dissipates at its start, D(t_39) dt
-    assert fe["max_rise_over_step_dissipation"] == pytest.approx(0.5 * math.exp(-0.005 / 0.05))
+    assert fe["F"]["max_rise_over_step_dissipation"] == pytest.approx(0.5 * math.exp(-0.1))
+    assert fe["G"]["steps_with_a_rise"] == 0  # the contact force did no work in that step
     assert row["t_b"] is None and not row["contact_at_end"]
 
 
