@@ -96,8 +96,9 @@ KEYS: dict[str, Key] = {
                                       "[p]_0 of gamma; 0: the constant pressure jump"),
     "osmotic.implicit": Key(bool, True,
                             doc="with osmotic.reduced_volume > 0: the jump at the new volume, "
-                                "linearised (a seventh border row); false: [p](V^n) explicit, "
-                                "which makes the volume a stiff mode (docs/formulation.md)"),
+                                "linearised (a seventh border row); false: the jump of the "
+                                "step's shape, explicit, which makes the volume a stiff mode "
+                                "(docs/formulation.md)"),
     "bending.curvature_degree": Key(int, 2, choices=(1, 2),
                                     doc="degree of the curvature auxiliary (2: default, see docs)"),
     "bending.implicit": Key(bool, True, doc="linearly implicit stiff bending part"),
