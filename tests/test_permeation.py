@@ -83,9 +83,9 @@ def test_theory_drag():
 
 
 # (l, L_p): Gamma = 0 relaxation at |sigma| dt = 0.005, 30 steps, the first 5 skipped, as the
-# core tests; l = 3 runs with the slow tests
-RELAX = [(2, 0.1), (2, 1.0), pytest.param(3, 0.1, marks=pytest.mark.slow),
-         pytest.param(3, 1.0, marks=pytest.mark.slow)]
+# core tests; all but the first run with the slow tests (the default run under 10 minutes)
+RELAX = [(2, 0.1), pytest.param(2, 1.0, marks=pytest.mark.slow),
+         pytest.param(3, 0.1, marks=pytest.mark.slow), pytest.param(3, 1.0, marks=pytest.mark.slow)]
 
 
 @pytest.mark.parametrize("l,permeability", RELAX)
