@@ -142,13 +142,6 @@ def arrest_collect(out: Path) -> dict:
     return {"runs": rows, "arrest_band": ARREST_BAND}
 
 
-def sigma_max(gamma: float, permeability: float) -> tuple[float, int]:
-    """The fastest linear rate and its degree at (Gamma, L_p)."""
-    rates = [(float(spectral.growth_rate_theory(l, gamma, permeability)), l)
-             for l in range(2, 80)]
-    return max(rates)
-
-
 def permeation_collect(out: Path) -> dict:
     """t_b of every ``Lp_*`` folder against the linear theory (with the same e-foldings
     sigma_max t_b as the impermeable run, t_b(L_p) = t_b(inf) sigma_max(inf) / sigma_max(L_p)) and
@@ -170,7 +163,7 @@ def permeation_collect(out: Path) -> dict:
                 if "D_hydraulic" in ts and len(ts["t"]) > 1:  # trapezoidal integrals to the end
                     row["hydraulic_fraction"] = float(np.trapezoid(ts["D_hydraulic"], ts["t"])
                                                       / np.trapezoid(ts["D"], ts["t"]))
-            row["sigma_max"], row["l_max"] = sigma_max(g, L)
+            row["sigma_max"], row["l_max"] = spectral.fastest_rate(g, L)
             rows.append(row)
     rows.sort(key=lambda r: r["permeability"])
     ref = next((r for r in rows if math.isinf(r["permeability"]) and r.get("t_b")), None)
@@ -292,7 +285,7 @@ def permeation_figure(table: dict, path: Path) -> None:
     if ref is not None:
         g = ref["gamma"]
         ll = np.geomspace(L.min() / 2, L.max() * 2, 60)
-        theory = [ref["t_b"] * ref["sigma_max"] / sigma_max(g, x)[0] for x in ll]
+        theory = [ref["t_b"] * ref["sigma_max"] / spectral.fastest_rate(g, x)[0] for x in ll]
         ax.loglog(ll, theory, "-", color="0.3", lw=1,
                   label=r"linear theory $t_b(\infty)\,\sigma_{max}(\infty)/\sigma_{max}(L_p)$")
         ax.axhline(ref["t_b"], color="C1", lw=0.8, ls="--",

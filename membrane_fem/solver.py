@@ -436,13 +436,18 @@ class MembraneSolver:
                         [self.vel_rows].copy())
         return cols
 
+    def _volume_with_reference(self) -> float:
+        """The enclosed volume; with solute and no V_0 given yet, it becomes V_0."""
+        vol = self.scalar(self.vol_form)
+        if self.reduced_volume and self.volume0 is None:
+            self.volume0 = vol
+        return vol
+
     def update_pressure(self) -> None:
         """[p] = [p](V) of the current shape (:mod:`forms.osmotic`; constant without solute)."""
         if not self.reduced_volume:
             return
-        vol = self.scalar(self.vol_form)
-        if self.volume0 is None:
-            self.volume0 = vol
+        vol = self._volume_with_reference()
         if not vol > 0.0:
             raise SolveError(f"the enclosed volume is {vol:.6g}: the shape has turned inside out")
         self.p.value = fos.osmotic_pressure(self.p0, self.reduced_volume, self.volume0, vol)
@@ -703,9 +708,7 @@ class MembraneSolver:
 
     def energies(self) -> dict[str, float]:
         area = self.scalar(self.area_form)
-        vol = self.scalar(self.vol_form)
-        if self.reduced_volume and self.volume0 is None:
-            self.volume0 = vol
+        vol = self._volume_with_reference()
         return {"area": area, "volume": vol, "E_b": self.scalar(self.Eb_form),
                 "E_p": fos.osmotic_energy(self.p0, self.reduced_volume, self.volume0, vol)}
 

@@ -73,6 +73,12 @@ def growth_rate_theory(l: int | np.ndarray, gamma: float,
     return sigma * zeta / (zeta + 1.0 / permeability)
 
 
+def fastest_rate(gamma: float, permeability: float = np.inf, lmax: int = 80
+                 ) -> tuple[float, int]:
+    """The fastest linear rate max_l sigma_l(Gamma, L_p), 2 <= l < lmax, and its degree."""
+    return max((float(growth_rate_theory(l, gamma, permeability)), l) for l in range(2, lmax))
+
+
 def fit_rate(t: np.ndarray, amplitude: np.ndarray) -> float:
     """Exponential rate of |amplitude|(t) by a linear least-squares fit of its logarithm."""
     return float(np.polyfit(np.asarray(t), np.log(np.abs(np.asarray(amplitude))), 1)[0])

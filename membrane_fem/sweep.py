@@ -128,7 +128,7 @@ def collect_row(folder: Path) -> tuple[dict, dict[str, np.ndarray] | None]:
     ts = analysis.read_timeseries(folder)
     row.update(analysis.regimes(ts))
     # e-foldings of the fastest linear mode before first contact (t_b ~ ln(A_c/A_0)/sigma)
-    sigma_max = max(float(spectral.growth_rate_theory(l, g)) for l in range(2, 60))
+    sigma_max = spectral.fastest_rate(g)[0]
     row["sigma_max"] = sigma_max
     row["sigma_max_t_b"] = (None if row["t_b"] is None or sigma_max <= 0
                             else sigma_max * row["t_b"])

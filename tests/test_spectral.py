@@ -6,7 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from membrane_fem.spectral import (
+    fastest_rate,
     fit_coefficients,
+    growth_rate_theory,
     mode_index,
     real_sph_harm,
     real_ylm,
@@ -59,3 +61,9 @@ def test_growth_window_recovers_a_known_exponential():
     rate, i, j = growth_rate_from_power(t, S)
     assert abs(rate / sigma - 1) < 3e-3, (rate, t[i], t[j - 1])
     assert t[i] > 0.01 and t[j - 1] < 0.15, (t[i], t[j - 1])  # excludes both ends
+
+
+def test_fastest_rate_is_the_largest_sigma_l():
+    assert fastest_rate(1.0) == (float(growth_rate_theory(5, 1.0)), 5)
+    rate, l = fastest_rate(1.0, 0.01)
+    assert rate == max(float(growth_rate_theory(k, 1.0, 0.01)) for k in range(2, 80))
