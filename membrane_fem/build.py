@@ -123,7 +123,9 @@ def contact_params(scene: dict[str, Any], edge: float) -> mcontact.ContactParams
     alpha, alpha_detect = 4.0, 3.0
     depth = scene["contact.depth"]
     if not scene["contact.gap"]:
-        gap = 2.0 * edge / 2**depth
+        # twice the point spacing of one subdivision: deeper levels refine the quadrature of
+        # the same contact law (docs/formulation.md, "Two flat sheets and the choice of xi")
+        gap = 2.0 * edge / 2 ** min(depth, 1)
         if scene["contact.cutoff"] and gap > scene["contact.cutoff"] / 2:
             raise ValueError(
                 f"the mesh is too coarse for contact.cutoff = {scene['contact.cutoff']} at "
@@ -143,6 +145,6 @@ def contact_params(scene: dict[str, Any], edge: float) -> mcontact.ContactParams
     xi = scene["contact.xi"]
     return mcontact.ContactParams(
         xi=xi, cutoff=scene["contact.cutoff"], alpha=alpha, alpha_detect=alpha_detect,
-        depth=depth,
+        depth=depth, taper=scene["contact.taper"],
         flag_pressure=mcontact.flat_sheet_pressure(xi, alpha_detect,
                                                    scene["contact.flag_distance"]))

@@ -85,6 +85,9 @@ class ContactParams:
         depth: Maximum number of nested 1->4 subdivisions of flagged faces (0: none).
         flag_pressure: A face is subdivided where the detection force per unit area at one of its
             points exceeds this (units kappa_b / R^3).
+        taper: The outer fraction of r_c over which each pair's kernel is brought smoothly to
+            zero (a C^2 quintic step, :func:`taper`); 0 drops pairs at r_c (the paper's
+            truncation), and a pair entering the cutoff then brings its force at once.
     """
 
     xi: float
@@ -93,6 +96,7 @@ class ContactParams:
     alpha_detect: float = 3.0
     depth: int = 1
     flag_pressure: float = 0.05
+    taper: float = 0.0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.xi) and self.xi >= 0):
@@ -104,6 +108,8 @@ class ContactParams:
                              "with the gap only for alpha > 2)")
         if not 0 <= self.depth <= 6:
             raise ValueError(f"contact depth must be in [0, 6], got {self.depth}")
+        if not (np.isfinite(self.taper) and 0.0 <= self.taper < 1.0):
+            raise ValueError(f"contact taper must be in [0, 1), got {self.taper}")
 
 
 @dataclasses.dataclass
@@ -153,10 +159,16 @@ class ContactSet:
         flags: The subdivision flags of each level (as ``evaluate(flags=...)``).
         pair_keys: (m, 2, 6) canonical keys of the two points of each final-level pair this
             rank evaluated.
+        point_keys: The keys of the final level's points, in their order, and ``pairs`` the
+            pairs as indices into them: an evaluation whose points have the same keys (the
+            same subdivision and, on one rank, always) takes the pairs as they are instead of
+            matching their keys.
     """
 
     flags: list[np.ndarray]
     pair_keys: np.ndarray
+    point_keys: np.ndarray | None = None
+    pairs: np.ndarray | None = None
 
 
 class TangentPointContact:
@@ -323,7 +335,8 @@ class TangentPointContact:
             raise RuntimeError("held() needs an evaluate() first")
         pts, pairs = self._last
         return ContactSet(flags=[f.copy() for f in self.last_flags],
-                          pair_keys=np.stack([pts.key[pairs[:, 0]], pts.key[pairs[:, 1]]], axis=1))
+                          pair_keys=np.stack([pts.key[pairs[:, 0]], pts.key[pairs[:, 1]]], axis=1),
+                          point_keys=pts.key, pairs=pairs)
 
     def _kernel(self, pts: _Points, pairs: np.ndarray, alpha: float):
         """Energy share of this rank and the point gradient (complete on local points)."""
@@ -340,12 +353,17 @@ class TangentPointContact:
         K_ij = s_ij * p_ij * inv
         K_ji = s_ji * p_ji * inv
         ww = self.params.xi * pts.w[i] * pts.w[j]
-        energy = float(np.dot(ww, pts.owned[i] * K_ij + pts.owned[j] * K_ji))
         # d/dy_i [K_ij + K_ji] with d = y_i - y_j: ds_ij/dy_i = nu_i, ds_ji/dy_i = -nu_j,
         # dr2/dy_i = 2 d:  alpha r^(-2 alpha) (p_ij nu_i - p_ji nu_j) - 2 alpha (K_ij + K_ji) d / r2
-        c1 = (alpha * ww * inv)[:, None]
-        c3 = (-2.0 * alpha * ww * (K_ij + K_ji) / r2)[:, None]
-        g = c1 * (p_ij[:, None] * nu_i - p_ji[:, None] * nu_j) + c3 * d
+        c1 = alpha * ww * inv
+        c3 = -2.0 * alpha * ww * (K_ij + K_ji) / r2
+        if self.params.taper:  # K phi(r): grad = phi grad K + K phi'(r) d / r
+            phi, dphi, _ = taper(np.sqrt(r2), self.params.cutoff, self.params.taper)
+            c3 = phi * c3 + ww * (K_ij + K_ji) * dphi / np.sqrt(r2)
+            c1 = phi * c1
+            ww = ww * phi
+        energy = float(np.dot(ww, pts.owned[i] * K_ij + pts.owned[j] * K_ji))
+        g = (c1[:, None] * (p_ij[:, None] * nu_i - p_ji[:, None] * nu_j) + c3[:, None] * d)
         n = len(pts.w)
         grad = np.stack([np.bincount(i, g[:, k], minlength=n) - np.bincount(j, g[:, k], minlength=n)
                          for k in range(3)], axis=1)
@@ -394,7 +412,10 @@ class TangentPointContact:
                 self.last_flags.append(flag)
                 final = not self.comm.allreduce(bool(flag.any()), op=MPI.LOR)
             if final:
-                if hold is not None:
+                if hold is not None and hold.pairs is not None and _same_keys(pts.key,
+                                                                              hold.point_keys):
+                    pairs = hold.pairs
+                elif hold is not None:
                     pairs = self._held_pairs(pts, hold.pair_keys)
                 elif pairs is None:
                     pairs = self._pairs(pts)
@@ -465,7 +486,8 @@ class TangentPointContact:
         ww = self.params.xi * pts.w[i] * pts.w[j]
         # the two slots of each pair: K(d; nu_i) counted by i's owner, K(-d; nu_j) by j's
         slots = [(pts.owned[i], d, pts.nu[i]), (pts.owned[j], -d, pts.nu[j])]
-        full = [ww[:, None] * np.stack(_hessian_coefficients(dd, nu, alpha), axis=1)
+        tp = (self.params.cutoff, self.params.taper) if self.params.taper else None
+        full = [ww[:, None] * np.stack(_hessian_coefficients(dd, nu, alpha, tp), axis=1)
                 for _, dd, nu in slots]
         r = np.sqrt(np.einsum("ij,ij->i", d, d))
         # a bound on the Frobenius norm of each slot's Hessian (|nu| = 1), of both slots
@@ -497,26 +519,54 @@ class TangentPointContact:
                 np.concatenate([v.ravel() for _, _, v in blocks]))
 
 
-def _hessian_coefficients(d: np.ndarray, nu: np.ndarray, alpha: float):
+def _hessian_coefficients(d: np.ndarray, nu: np.ndarray, alpha: float,
+                          tapered: tuple[float, float] | None = None):
     """(a, b, c, e) with Hess_d K = a nu nu^T + b (nu d^T + d nu^T) + c d d^T + e I.
 
     K = |nu . d|^alpha / |d|^(2 alpha); with s = nu . d, r^2 = d . d, p = sgn(s)|s|^(alpha-1),
     inv = r^(-2 alpha), K = s p inv: a = alpha(alpha-1) inv |s|^(alpha-2),
-    b = -2 alpha^2 inv p / r^2, c = 4 alpha(alpha+1) K / r^4, e = -2 alpha K / r^2
-    (checked against finite differences in tests/test_contact.py).
+    b = -2 alpha^2 inv p / r^2, c = 4 alpha(alpha+1) K / r^4, e = -2 alpha K / r^2.
+    ``tapered`` = (r_c, taper): the Hessian of K phi(r) instead (:func:`taper`). With
+    grad K = g_nu nu + g_d d (g_nu = alpha inv p, g_d = -2 alpha K / r^2) it is
+    phi Hess K + (phi'/r)(grad K d^T + d grad K^T) + K (phi''/r^2 - phi'/r^3) d d^T
+    + K (phi'/r) I (both checked against finite differences in tests/test_contact.py).
     """
     r2 = np.einsum("ij,ij->i", d, d)
     s = np.einsum("ij,ij->i", nu, d)
     inv = _power(1.0 / r2, alpha)
     q = _power(np.abs(s), alpha - 2.0)
     K = s * s * q * inv
-    return (alpha * (alpha - 1.0) * inv * q, -2.0 * alpha**2 * inv * s * q / r2,
-            4.0 * alpha * (alpha + 1.0) * K / r2**2, -2.0 * alpha * K / r2)
+    a, b = alpha * (alpha - 1.0) * inv * q, -2.0 * alpha**2 * inv * s * q / r2
+    c, e = 4.0 * alpha * (alpha + 1.0) * K / r2**2, -2.0 * alpha * K / r2
+    if tapered is None:
+        return a, b, c, e
+    r = np.sqrt(r2)
+    phi, dphi, ddphi = taper(r, *tapered)
+    g_nu, g_d = alpha * inv * s * q, -2.0 * alpha * K / r2
+    return (phi * a, phi * b + dphi / r * g_nu,
+            phi * c + 2.0 * dphi / r * g_d + K * (ddphi / r2 - dphi / (r2 * r)),
+            phi * e + K * dphi / r)
 
 
-def _kernel_hessian(d: np.ndarray, nu: np.ndarray, alpha: float) -> np.ndarray:
+def taper(r: np.ndarray, cutoff: float, width: float
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """phi(r), phi'(r), phi''(r) of the cutoff taper: 1 up to r_0 = (1 - width) r_c, then
+    1 - S(u), u = (r - r_0) / (width r_c), with the quintic step S = 10u^3 - 15u^4 + 6u^5, so
+    phi is 0 at r_c with its first two derivatives at both ends (the energy, force and
+    stiffness are continuous as a pair crosses r_c)."""
+    span = width * cutoff
+    u = np.clip((r - (cutoff - span)) / span, 0.0, 1.0)
+    phi = 1.0 - u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+    dphi = -30.0 * u * u * (1.0 - u) ** 2 / span
+    ddphi = -60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / span**2
+    return phi, dphi, ddphi
+
+
+def _kernel_hessian(d: np.ndarray, nu: np.ndarray, alpha: float,
+                    tapered: tuple[float, float] | None = None) -> np.ndarray:
     """Hess_d K as (m, 3, 3) blocks (see :func:`_hessian_coefficients`)."""
-    return _from_coefficients(np.stack(_hessian_coefficients(d, nu, alpha), axis=1), d, nu)
+    return _from_coefficients(np.stack(_hessian_coefficients(d, nu, alpha, tapered), axis=1),
+                              d, nu)
 
 
 def _from_coefficients(coef: np.ndarray, d: np.ndarray, nu: np.ndarray) -> np.ndarray:
@@ -561,6 +611,11 @@ def _psd_hessian(coef: np.ndarray, d: np.ndarray, nu: np.ndarray) -> np.ndarray:
     return (np.maximum(mean + rad, 0.0)[:, None, None] * outer(v1)
             + np.maximum(mean - rad, 0.0)[:, None, None] * outer(v2)
             + np.maximum(e, 0.0)[:, None, None] * outer(u3))
+
+
+def _same_keys(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    """The two point sets have the same keys in the same order."""
+    return a is not None and b is not None and a.shape == b.shape and np.array_equal(a, b)
 
 
 def _power(x: np.ndarray, a: float) -> np.ndarray:

@@ -114,7 +114,8 @@ class Integrator:
             except RunFailure as e:
                 if self.recover(e):
                     continue
-                log.error("run stopped at %s; last good state t = %.6g written", e, self.state.t)
+                log.error("run stopped at %s; last good state t = %.6g written", e,
+                          self.state.t if e.last_good_t is None else e.last_good_t)
                 if self.writes_frames and self._last_frame != self.state.step:
                     self.write_frame()
                 self.finish(Outcome("failed", e))
@@ -216,7 +217,8 @@ class Integrator:
             n = len(self_intersections(*surface)) if self.comm.rank == 0 else 0
             n = self.comm.bcast(n, root=0)
             state.counters.max_intersections = max(state.counters.max_intersections, n)
-            if n and model.contact is not None and not self._warned:
+            if (n and model.contact is not None and not self._warned
+                    and not scene["time.stop_at_intersection"]):
                 log.warning("step %d (t = %.6g): the surface intersects itself (%d triangle "
                             "pairs) despite contact; try a larger contact.gap or depth",
                             state.step, state.t, n)
@@ -232,7 +234,24 @@ class Integrator:
         self.call("frame", frame)
         self.nframes += 1
         self._last_frame = state.step
+        if n > 0 and model.contact is not None and scene["time.stop_at_intersection"]:
+            self._stop_intersecting(n)
         return frame
+
+    def _stop_intersecting(self, n: int) -> None:
+        """Stop at a frame that intersects itself (written, not checkpointed): the last
+        checkpoint, the frame before, is the state to resume from."""
+        state, ck = self.state, self.last_checkpoint
+        if ck is None or ck.step == state.step:
+            since, good = "the first frame", None
+        else:
+            since, good = f"the frame of t = {ck.t:.6g}", ck.t
+        folder = self.out if self.out is not None else "RUN"
+        raise RunFailure(state.step, state.t,
+                         f"the surface passed through itself ({n} triangle pairs) since {since} "
+                         "despite contact; to go on from there with finer contact points: "
+                         f"./mf run --resume {folder} --set contact.depth="
+                         f"{self.scene['contact.depth'] + 1}", last_good_t=good)
 
     def checkpoint(self, frame: Frame | None) -> None:
         """The state of step n to the monitors (checkpoint.npz) and, for a remesh, in memory."""

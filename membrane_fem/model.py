@@ -138,9 +138,9 @@ class Membrane:
             if self.contact_implicit:
                 self.contact.set_node_rows(self.solver.node_rows())
             self.columns += ["contact_flagged", "contact_pressure"]
-            log.info("contact: xi = %.4g, gap = %.4g, cutoff = %.4g, depth = %d, flag force "
-                     "per area %.4g", params.xi, scene["contact.gap"], params.cutoff,
-                     params.depth, params.flag_pressure)
+            log.info("contact: xi = %.4g, gap = %.4g, cutoff = %.4g, taper = %.3g, depth = %d, "
+                     "flag force per area %.4g", params.xi, scene["contact.gap"], params.cutoff,
+                     params.taper, params.depth, params.flag_pressure)
         if not scene["time.max_move"]:
             move = 0.2 * mean_edge_length(self.mesh)
             if scene["contact.enabled"]:

@@ -196,7 +196,8 @@ class Status(Monitor):
         w, state = self.writer, run.state
         if outcome.status == "failed":
             e = outcome.failure
-            w.status("failed", step=e.step, t=e.t, cause=e.cause, last_good_t=state.t,
+            w.status("failed", step=e.step, t=e.t, cause=e.cause,
+                     last_good_t=state.t if e.last_good_t is None else e.last_good_t,
                      rows=w.nrows)
         elif outcome.status == "interrupted":
             ck = run.last_checkpoint

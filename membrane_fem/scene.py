@@ -152,6 +152,12 @@ KEYS: dict[str, Key] = {
                              doc="end the run (status finished) at the first written frame whose "
                                  "neck radius is at most the mesh resolution, t_f "
                                  "(docs/analysis.md)"),
+    "time.stop_at_intersection": Key(bool, True,
+                                     doc="with contact, stop the run (status failed) at the "
+                                         "first written frame that intersects itself; that "
+                                         "frame is written but not checkpointed, so a resume "
+                                         "continues from the last frame without (with a larger "
+                                         "contact.depth, say)"),
     "time.dt_max": Key(float, 0.0, _finite_nonneg, "a finite number >= 0 (0: automatic)",
                        doc="longest step; 0: time.dt, or 100 time.dt with time.tolerance"),
     "output.every": Key(int, 10, lambda n: n >= 1, "an integer >= 1",
@@ -169,7 +175,8 @@ KEYS: dict[str, Key] = {
     "contact.enabled": Key(bool, False, doc="tangent-point self-contact"),
     "contact.gap": Key(float, 0.0, _finite_nonneg, "a finite number >= 0 (0: automatic)",
                        doc="rest gap of two flat sheets under the pressure jump; sets xi "
-                           "(0: twice the finest contact point spacing)"),
+                           "(0: twice the contact point spacing after one subdivision, i.e. "
+                           "the mean edge length; twice it at contact.depth = 0)"),
     "contact.xi": Key(float, 0.0, _finite_nonneg, "a finite number >= 0 (0: from contact.gap)",
                       doc="tangent-point strength xi (units kappa_b R^(4-alpha)); the paper "
                           "used 8.89e-7 Gamma, see docs/formulation.md"),
@@ -177,6 +184,11 @@ KEYS: dict[str, Key] = {
                           doc="pairs further apart than r_c (units R) are dropped (0: 2.25 "
                               "contact.gap, which is the paper's 0.15 R on its 3230-vertex "
                               "mesh)"),
+    "contact.taper": Key(float, 0.0, lambda x: math.isfinite(x) and 0.0 <= x < 1.0,
+                         "a number in [0, 1)",
+                         doc="outer fraction of r_c over which each pair's kernel goes "
+                             "smoothly (C^2) to zero (0: pairs dropped at r_c, the paper's "
+                             "truncation)"),
     "contact.implicit": Key(bool, False, doc="linearly implicit contact: the load is taken at "
                                              "X + dt v through its stiffness (removes the "
                                              "explicit penalty's step-size limit)"),

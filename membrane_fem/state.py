@@ -17,12 +17,16 @@ class RunFailure(RuntimeError):
     """A run stopped by a failed solve, non-finite values or an inverted element.
 
     ``mesh_failure`` marks a stop that a new connectivity may cure (an element would invert).
+    ``last_good_t``: the time of the state a resume continues from, when it is not the run's
+    current one (a frame that intersects itself is not checkpointed).
     """
 
-    def __init__(self, step: int, t: float, cause: str, mesh_failure: bool = False) -> None:
+    def __init__(self, step: int, t: float, cause: str, mesh_failure: bool = False,
+                 last_good_t: float | None = None) -> None:
         super().__init__(f"step {step} (t = {t:.6g}): {cause}")
         self.step, self.t, self.cause = step, t, cause
         self.mesh_failure = mesh_failure
+        self.last_good_t = last_good_t
 
 
 @dataclasses.dataclass

@@ -33,6 +33,7 @@ BAD = [
     (["--set", "gamma=1", "--set", "contact.enabled=true", "--set", "contact.cutoff=0.15"],
      "too coarse for contact.cutoff"),
     (["--set", "contact.depth=9"], "contact.depth must be"),
+    (["--set", "contact.taper=1"], "contact.taper must be"),
     (["--set", "time.dt_min=0.01"], "time.dt_min"),
     (["--set", "time.stop_at_contact=true"], "needs contact.enabled"),
     (["--set", "osmotic.reduced_volume=1"], "osmotic.reduced_volume must be"),

@@ -201,3 +201,32 @@ def test_resume_switching_on_redistribution_keeps_one_consistent_series(tmp_path
     assert longer[-1]["redistribution_move"] > 0  # the passes ran after the resume
     _compare(rows, [{k: v for k, v in row.items() if k != "redistribution_move"}
                     for row in longer[: len(rows)]], 0.0)
+
+
+def test_rewind_to_a_frame_resumes_from_there(tmp_path):
+    """scripts/rewind.py: a copy of a run whose checkpoint is an earlier written frame; its
+    resume rewrites the rows after that frame as the run had them (Euler: no scheme history),
+    and the original folder is untouched."""
+    args = ["growth", "--set", "mesh.vertices=412", "--set", "time.dt=0.001", "--set",
+            "time.t_end=0.02", "--set", "output.every=5", "--set", "time.scheme=euler",
+            "--no-progress"]
+    whole = tmp_path / "whole"
+    assert _cli("run", *args, "--out", str(whole)).returncode == 0
+    rows = _rows(whole / "timeseries.csv")
+    back = tmp_path / "back"
+    r = subprocess.run([sys.executable, str(Path(__file__).parents[1] / "scripts" / "rewind.py"),
+                        str(whole), "--frame", "2", "--out", str(back)], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    with np.load(back / "checkpoint.npz") as ck:
+        assert int(ck["step"]) == 10 and not any(k.startswith("history_") for k in ck.files)
+    r = _cli("run", "--resume", str(back), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    _compare(rows, _rows(back / "timeseries.csv"), 1e-12)
+    frames = (back / "frames.csv").read_text().splitlines()
+    assert [f.split(",")[1] for f in frames[1:]] == ["0", "5", "10", "15", "20"]
+    assert _rows(whole / "timeseries.csv") == rows
+    r = subprocess.run([sys.executable, str(Path(__file__).parents[1] / "scripts" / "rewind.py"),
+                        str(whole), "--frame", "1", "--out", str(back)], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode != 0 and "exists" in r.stderr

@@ -73,20 +73,23 @@ def test_parallel_sheets_continuum_limit(order):
     assert res.energy == pytest.approx(energy, rel=0.01)
 
 
-def _curved_pair(n: int, depth: int):
-    """Two facing sheets curved with z = +-0.25 (x^2 + y^2), 0.1 apart, all pairs kept."""
+def _curved_pair(n: int, depth: int, cutoff: float = 2.0, taper: float = 0.0):
+    """Two facing sheets curved with z = +-0.25 (x^2 + y^2), 0.1 apart (the default cutoff
+    keeps all pairs; ``cutoff`` 0.3 with ``taper`` puts many pairs in the taper)."""
     x, c = two_sheets(n, 1.0, 0.1, order=2, bend=0.5, offset=0.013)
     mesh = _mesh(x, c)
-    ct = TangentPointContact(mesh, ContactParams(xi=1.0, depth=depth, cutoff=2.0,
-                                                 flag_pressure=50.0))
+    ct = TangentPointContact(mesh, ContactParams(xi=1.0, depth=depth, cutoff=cutoff,
+                                                 flag_pressure=50.0, taper=taper))
     res = ct.evaluate()
     return mesh, ct, res, [f.copy() for f in ct.last_flags]
 
 
-@pytest.mark.parametrize("depth", [0, 1, 2])
-def test_force_is_exact_gradient_with_frozen_normals(depth):
-    """Taylor test: the force is the exact position gradient of E_c at fixed normals/weights."""
-    mesh, ct, res, flags = _curved_pair(8, depth)
+@pytest.mark.parametrize("depth,cutoff,taper", [(0, 2.0, 0.0), (1, 2.0, 0.0), (2, 2.0, 0.0),
+                                                (1, 0.3, 0.5)])
+def test_force_is_exact_gradient_with_frozen_normals(depth, cutoff, taper):
+    """Taylor test: the force is the exact position gradient of E_c at fixed normals/weights
+    (also with the kernel tapered to zero at r_c)."""
+    mesh, ct, res, flags = _curved_pair(8, depth, cutoff, taper)
     assert depth == 0 or flags[0].any()
     X = mesh.geometry.x
     x0 = X.copy()
@@ -198,28 +201,51 @@ def test_bad_parameters():
 
 
 # ---------------------------------------------------------------- linearised (implicit) contact
-@pytest.mark.parametrize("alpha", [3.0, 4.0])
-def test_kernel_hessian_matches_gradient_differences(alpha):
-    """The closed-form Hessian of K = |nu.d|^alpha / |d|^(2 alpha) against central differences
-    of its gradient (the kernel of the force)."""
+@pytest.mark.parametrize("alpha,tapered", [(3.0, None), (4.0, None), (4.0, (2.5, 0.6))])
+def test_kernel_hessian_matches_gradient_differences(alpha, tapered):
+    """The closed-form Hessian of K = |nu.d|^alpha / |d|^(2 alpha) (or of K phi(|d|) with the
+    cutoff taper, most of the points inside it) against central differences of its gradient
+    (the kernel of the force)."""
     rng = np.random.default_rng(3)
     d = rng.normal(size=(50, 3))
+    if tapered is not None:  # |d| in (0.8, 2.4): the taper is 1 below 1.0, 0 above 2.5
+        d *= (rng.uniform(0.8, 2.4, size=50) / np.linalg.norm(d, axis=1))[:, None]
     nu = rng.normal(size=(50, 3))
     nu /= np.linalg.norm(nu, axis=1)[:, None]
 
     def grad(dd):
-        a, b, c, e = mcontact._hessian_coefficients(dd, nu, alpha)
         s = np.einsum("ij,ij->i", nu, dd)
         r2 = np.einsum("ij,ij->i", dd, dd)
         K = np.abs(s) ** alpha / r2**alpha
-        return alpha * s[:, None] * np.abs(s[:, None]) ** (alpha - 2) / r2[:, None] ** alpha * nu \
+        g = alpha * s[:, None] * np.abs(s[:, None]) ** (alpha - 2) / r2[:, None] ** alpha * nu \
             - 2 * alpha * (K / r2)[:, None] * dd
+        if tapered is None:
+            return g
+        phi, dphi, _ = mcontact.taper(np.sqrt(r2), *tapered)
+        return phi[:, None] * g + (K * dphi / np.sqrt(r2))[:, None] * dd
 
-    H = mcontact._kernel_hessian(d, nu, alpha)
+    H = mcontact._kernel_hessian(d, nu, alpha, tapered)
     eps = 1e-6
     fd = np.stack([(grad(d + eps * np.eye(3)[k]) - grad(d - eps * np.eye(3)[k])) / (2 * eps)
                    for k in range(3)], axis=2)
     assert np.abs(H - fd).max() < 1e-7 * np.abs(H).max()
+
+
+def test_taper_is_a_c2_step_to_zero_at_the_cutoff():
+    """phi = 1 inside (1 - width) r_c, 0 from r_c on, with phi' and phi'' its derivatives
+    (central differences) and both zero at the two ends of the taper."""
+    r = np.linspace(0.5, 2.5, 2001)
+    phi, dphi, ddphi = mcontact.taper(r, 2.0, 0.4)
+    assert np.all(phi[r <= 1.2] == 1.0) and np.all(phi[r >= 2.0] == 0.0)
+    assert np.all(np.diff(phi) <= 0.0)
+    h = 1e-6
+    for f, df in ((0, dphi), (1, ddphi)):
+        fd = (mcontact.taper(r + h, 2.0, 0.4)[f] - mcontact.taper(r - h, 2.0, 0.4)[f]) / (2 * h)
+        assert np.abs(fd - df).max() < 1e-5 * np.abs(df).max()
+    ends = mcontact.taper(np.array([1.2, 2.0]), 2.0, 0.4)
+    assert np.abs(ends[1]).max() == 0.0 and np.abs(ends[2]).max() == 0.0
+    with pytest.raises(ValueError, match="taper"):
+        ContactParams(xi=1.0, taper=1.0)
 
 
 def test_psd_part_in_closed_form_matches_eigh():
@@ -244,12 +270,12 @@ def test_psd_part_in_closed_form_matches_eigh():
     assert np.linalg.eigvalsh(got).min() > -1e-12 * np.abs(ref).max()
 
 
-@pytest.mark.parametrize("depth", [0, 1])
-def test_stiffness_is_the_derivative_of_the_force(depth):
+@pytest.mark.parametrize("depth,cutoff,taper", [(0, 2.0, 0.0), (1, 2.0, 0.0), (1, 0.3, 0.5)])
+def test_stiffness_is_the_derivative_of_the_force(depth, cutoff, taper):
     """Pushing one sheet toward the other: the exact stiffness times the push equals the change
-    of the node gradient (frozen normals and subdivision); its positive part is symmetric,
-    semi-definite and at least as stiff along the push."""
-    mesh, ct, res, flags = _curved_pair(8, depth)
+    of the node gradient (frozen normals and subdivision, also with the tapered kernel); its
+    positive part is symmetric, semi-definite and at least as stiff along the push."""
+    mesh, ct, res, flags = _curved_pair(8, depth, cutoff, taper)
     X = mesh.geometry.x
     n = len(X)
     ct.set_node_rows(np.arange(3 * n).reshape(n, 3))
@@ -314,3 +340,42 @@ def test_held_contact_set_is_continuous_across_the_cutoff():
     assert min(jumps) > 0  # every h moves pairs across r_c
     rates = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all(np.abs(rates - 2.0) < 0.2), rates
+
+
+def test_tapered_pairs_cross_the_cutoff_without_a_jump():
+    """With the taper a pair brings no energy as it crosses r_c: under a dilation that moves
+    pairs out of the cutoff, a fresh evaluation (pairs detected again) gives the energy of the
+    held pair set to round-off; without the taper the two differ (the jump the taper removes,
+    test above)."""
+    x, c = two_sheets(8, 1.0, 0.1, order=2, bend=0.5, offset=0.013)
+    mesh = _mesh(x, c)
+    ct = TangentPointContact(mesh, ContactParams(xi=1.0, depth=1, cutoff=0.3, flag_pressure=50.0,
+                                                 taper=0.5))
+    base = ct.evaluate()
+    held = ct.held()
+    X = mesh.geometry.x
+    x0 = X.copy()
+    X[:] = 1.01 * x0
+    fresh = ct.evaluate(flags=held.flags)
+    kept = ct.evaluate(hold=held)
+    X[:] = x0
+    assert kept.npairs == base.npairs > fresh.npairs
+    assert abs(fresh.energy - kept.energy) < 1e-12 * kept.energy
+    assert abs(kept.energy - base.energy) > 1e-4 * base.energy  # the taper is felt
+
+
+def test_held_pairs_by_index_equal_the_pairs_matched_by_key():
+    """A held evaluation whose points have the held keys takes the pairs by index; the result
+    is that of matching the pairs' keys (the path of a changed point set)."""
+    x, c = two_sheets(8, 1.0, 0.1, order=2, bend=0.5, offset=0.013)
+    mesh = _mesh(x, c)
+    ct = TangentPointContact(mesh, ContactParams(xi=1.0, depth=1, cutoff=0.3, flag_pressure=50.0))
+    ct.evaluate()
+    held = ct.held()
+    assert held.pairs is not None and held.flags[0].any()
+    by_key = mcontact.ContactSet(flags=held.flags, pair_keys=held.pair_keys)
+    X = mesh.geometry.x
+    X[:] += 0.01 * np.random.default_rng(5).standard_normal(X.shape)
+    a, b = ct.evaluate(hold=held), ct.evaluate(hold=by_key)
+    assert a.npairs == b.npairs == len(held.pair_keys)
+    assert a.energy == b.energy and np.array_equal(a.node_grad, b.node_grad)

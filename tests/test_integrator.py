@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from membrane_fem import scene as sc
@@ -148,6 +149,45 @@ def test_mesh_failure_remeshes_from_the_last_checkpoint(tmp_path, monkeypatch):
     assert [k for k, _ in read_pvd(out / "shapes.pvd")] == [0, 1, 2, 3]
     meta = json.loads((out / "meta.json").read_text())
     assert [r["step"] for r in meta["remeshes"]] == [5]
+
+
+def test_intersecting_frame_stops_with_the_frame_before_to_resume(tmp_path, monkeypatch):
+    """With contact, the first written frame that intersects itself stops the run (failed,
+    exit 3 from the command line): that frame is written, the checkpoint stays at the frame
+    before, status.json names it, and a resume with a larger contact.depth continues from it
+    with one consistent series."""
+    import json
+
+    import membrane_fem as mf
+    from membrane_fem import integrator
+    from membrane_fem.analysis import read_timeseries
+
+    real = integrator.self_intersections
+
+    def crossing(x, cells):  # the frame of step 10 "intersects itself" (forced)
+        frames.append(1)
+        return [(0, 1)] * 3 if len(frames) == 3 else real(x, cells)
+
+    frames: list[int] = []
+    monkeypatch.setattr(integrator, "self_intersections", crossing)
+    out = tmp_path / "run"
+    scene = {"mesh.vertices": 412, "gamma": 1.0, "contact.enabled": True, "time.dt": 1e-3,
+             "time.t_end": 0.015, "output.every": 5}
+    with pytest.raises(RunFailure, match="passed through itself"):
+        mf.run("growth", scene, out=out)
+    status = json.loads((out / "status.json").read_text())
+    assert status["status"] == "failed" and status["step"] == 10
+    assert status["last_good_t"] == pytest.approx(0.005)
+    assert "--set contact.depth=2" in status["cause"]
+    rows = (out / "frames.csv").read_text().splitlines()[1:]
+    assert [r.split(",")[1:4:2] for r in rows] == [["0", "0"], ["5", "0"], ["10", "3"]]
+    with np.load(out / "checkpoint.npz") as ck:
+        assert int(ck["step"]) == 5
+    monkeypatch.setattr(integrator, "self_intersections", real)
+    resumed = mf.resume_run(out, {"contact.depth": 2})
+    assert resumed.status == "finished"
+    assert list(read_timeseries(out)["step"]) == list(range(16))
+    assert "depth = 2" in (out / "scene.toml").read_text()
 
 
 def test_a_monitor_may_have_only_some_hooks():

@@ -23,7 +23,8 @@ not converge gets no v* (and says why).
 
 :func:`tolerance_limit`: every run is error-controlled, each with its own ``time.tolerance``;
 t_b and E_b at the common end are extrapolated to eps -> 0 the same way (Richardson over the
-three smallest eps, or order 1 through two), JSON key ``LABEL_tolerance_limit``.
+three smallest eps, or order 1 through two), JSON key ``LABEL_tolerance_limit``; so is t_f
+(:func:`folding_time`) when every run was stopped at the neck.
 """
 
 from __future__ import annotations
@@ -54,7 +55,17 @@ def summary(folder: Path, t_end: float, at: tuple[float, ...] = ()) -> dict:
             "dt_min": float(ts["dt"][keep].min()), "dt_max": float(ts["dt"][keep].max()),
             "scheme": scene_time(folder).get("scheme", "euler"),
             "E_b_at": {f"{t:g}": float(np.interp(t, ts["t"], ts["E_b"])) for t in at
-                       if t <= ts["t"][-1]}}
+                       if t <= ts["t"][-1]},
+            "t_f": folding_time(folder, reg["t_b"])}
+
+
+def folding_time(folder: Path, t_b: float | None) -> float | None:
+    """t_f of a run stopped at the neck (``time.stop_at_neck``; None otherwise): the neck
+    detector of docs/analysis.md over the run's frames after first contact, the crossing
+    interpolated within the last frame interval."""
+    if not scene_time(folder).get("stop_at_neck", False) or t_b is None:
+        return None
+    return analysis.folding_time(analysis.neck_series(folder), after=t_b, interpolate=True)
 
 
 def fixed_dt(folder: Path) -> float:
@@ -116,9 +127,14 @@ def tolerance_limit(runs: list[Path], t_end: float) -> dict:
     out: dict = {"t_end": t_end, "tolerances": [e for e, _ in rows],
                  "steps": [s["steps_to_t_end"] for _, s in rows],
                  "folders": [s["folder"] for _, s in rows], "quantities": {}}
-    for key in ("t_b", "E_b_end"):
+    for key in ("t_b", "E_b_end", "t_f"):
         values = [s[key] for _, s in rows]
+        if key == "t_f" and any(v is None for v in values):
+            continue  # not every run was stopped at the neck
         out["quantities"][key] = {"values": values, **against_limit(out["tolerances"], values, 1.0)}
+        if key == "t_f":
+            out["solves"] = [s["solves_total"] for _, s in rows]
+            out["wall_seconds"] = [s["wall_seconds_total"] for _, s in rows]
     return out
 
 
@@ -137,12 +153,16 @@ def compare(adaptive: Path, ref: Path, at: tuple[float, ...]) -> dict:
              "t_s_rel_diff": (None if a["t_s"] is None or r["t_s"] is None
                               else a["t_s"] / r["t_s"] - 1.0),
              "E_b_end_rel_diff": a["E_b_end"] / r["E_b_end"] - 1.0,
-             "E_b_max_rel_diff": float(rel.max())}
+             "E_b_max_rel_diff": float(rel.max()),
+             "t_f_rel_diff": (None if a["t_f"] is None or r["t_f"] is None
+                              else a["t_f"] / r["t_f"] - 1.0)}
     print(f"{ref}: t_end {t_end:.4g}, steps {r['steps_to_t_end']} -> "
           f"{a['steps_to_t_end']} ({entry['step_ratio']:.2f}x), t_b {r['t_b']} vs "
           f"{a['t_b']}, t_s {r['t_s']} vs {a['t_s']}, E_b(end) {r['E_b_end']:.4g} vs "
           f"{a['E_b_end']:.4g} ({100 * entry['E_b_end_rel_diff']:+.2f}%), max E_b diff "
-          f"{100 * entry['E_b_max_rel_diff']:.2f}%")
+          f"{100 * entry['E_b_max_rel_diff']:.2f}%"
+          + ("" if entry["t_f_rel_diff"] is None else
+             f", t_f {r['t_f']:.5g} vs {a['t_f']:.5g} ({100 * entry['t_f_rel_diff']:+.2f}%)"))
     return entry
 
 

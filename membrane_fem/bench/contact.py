@@ -3,9 +3,13 @@
 Shape: the unit sphere with its upper half folded into the lower one (two nested caps, the
 inner one a rest gap below the outer, meeting at the equator), so that most of the surface is in
 contact range and faces are flagged. For each mesh the contact is evaluated with the automatic
-parameters of a Gamma = 1 scene (gap 2h/2^depth, cutoff 2.25 gap, depth 1) and, up to
+parameters of a Gamma = 1 scene (gap h, cutoff 2.25 gap, depth 1) and, up to
 ``fixed_max`` (12208) vertices, with the paper's fixed r_c = 0.15 R. The share of a step uses the
 measured per-step solver time of docs/benchmarks/bench_core.json where it has that mesh.
+
+:func:`held_cost`: on a run's checkpoint (a shape in contact), a fresh evaluation and one with
+the subdivision and pairs held (the error estimate's; its pairs by index, and matched by key as
+on several ranks), at several depths with the run's gap, xi and cutoff.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from membrane_fem import _backend  # noqa: F401
 
 from membrane_fem import scene as sc
 from membrane_fem.build import contact_params
-from membrane_fem.contact import TangentPointContact
+from membrane_fem.contact import ContactParams, ContactSet, TangentPointContact, flat_sheet_pressure
 from membrane_fem.geometry import create_surface_mesh, mean_edge_length
 from meshes.sphere import sphere_arrays
 
@@ -92,3 +96,38 @@ def main(sizes: list[int], fixed_max: int, repeat: int, json_path: Path) -> None
     json_path.parent.mkdir(parents=True, exist_ok=True)
     json_path.write_text(json.dumps(out, indent=2) + "\n")
     print(f"wrote {json_path}")
+
+
+def held_cost(folder: Path, depths: list[int], repeat: int, json_path: Path) -> dict:
+    """Fresh and held evaluation seconds (best of ``repeat``) on ``folder``'s checkpoint."""
+    import time
+
+    scene = sc.load(folder / "scene.toml")
+    with np.load(folder / "checkpoint.npz") as z:
+        x, cells, t = z["x"], z["cells"], float(z["t"])
+    mesh = create_surface_mesh(MPI.COMM_SELF, x, cells, 2)
+    xi = scene["contact.xi"]
+    out = {"description": "fresh and held contact evaluations on a run's checkpoint",
+           "folder": str(folder), "t": t, "rows": []}
+    for depth in depths:
+        params = ContactParams(xi=xi, cutoff=scene["contact.cutoff"], depth=depth,
+                               flag_pressure=flat_sheet_pressure(
+                                   xi, 3.0, scene["contact.flag_distance"]))
+        ct = TangentPointContact(mesh, params)
+        res = ct.evaluate()
+        held = ct.held()
+        by_key = ContactSet(flags=held.flags, pair_keys=held.pair_keys)  # the MPI path
+        times: dict[str, list[float]] = {"fresh_s": [], "held_s": [], "held_by_key_s": []}
+        for _ in range(repeat):
+            for key, hold in (("fresh_s", None), ("held_s", held), ("held_by_key_s", by_key)):
+                tick = time.perf_counter()
+                ct.evaluate(hold=hold)
+                times[key].append(time.perf_counter() - tick)
+        row = {"depth": depth, "points": res.npoints, "pairs": res.npairs,
+               "flagged_faces": res.nflagged, **{k: min(v) for k, v in times.items()}}
+        out["rows"].append(row)
+        print(json.dumps(row), flush=True)
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    json_path.write_text(json.dumps(out, indent=2) + "\n")
+    print(f"wrote {json_path}")
+    return out

@@ -54,11 +54,12 @@ def new_run(scene: str, **sets: object) -> list[str]:
 
 #: The reference configuration each case states in full, whatever the shipped scenes set
 #: (they run bdf2 and, for the collapse, error control, implicit contact, lagged LU and mesh
-#: maintenance): first-order Euler steps at the scene's dt, fresh LU, explicit contact.
+#: maintenance, twice-subdivided contact faces): first-order Euler steps at the scene's dt,
+#: fresh LU, explicit contact on once-subdivided faces.
 REFERENCE = {"time__scheme": "euler", "time__tolerance": 0, "time__dt_min": 0}
 REFERENCE_COLLAPSE = {**REFERENCE, "contact__implicit": "false", "solver__linear": "lu",
                       "mesh__redistribute": "false", "mesh__redistribute_energy": 0,
-                      "mesh__remesh_quality": 0}
+                      "mesh__remesh_quality": 0, "contact__depth": 1}
 GROWTH = {**REFERENCE, "mesh__vertices": 412, "time__dt": 0.001, "time__t_end": 0.02,
           "output__every": 5}
 # Gamma = 1 collapse from white noise on 412 vertices: first contact (contact_flagged > 0) at
