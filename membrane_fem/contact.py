@@ -29,7 +29,10 @@ gradient goes back to the geometry nodes by the transpose of the geometry map, w
 Adaptive refinement (the paper's algorithm): a detection pass with ``alpha_detect`` (3) on the
 current points flags faces where the detection force per unit area exceeds ``flag_pressure``;
 flagged faces are split into four, up to ``depth`` times; the force with ``alpha`` (4) is then
-computed on the final points. ``depth = 0``: no refinement, ``alpha`` on the vertices.
+computed on the final points. ``depth = 0``: no refinement, ``alpha`` on the vertices. Level l
+flags against 2^(l (alpha_detect - 1)) ``flag_pressure``, the force per area of two flat sheets
+2^l times closer: a face is split again only where the sheets are close on the scale of its
+children's spacing.
 
 MPI: each rank contributes the points of its owned cells, exchanges the contributions that lie
 within ``r_c`` of another rank's bounding box, merges them by key, and computes complete forces
@@ -84,7 +87,8 @@ class ContactParams:
         alpha_detect: Exponent of the detection pass (paper: 3).
         depth: Maximum number of nested 1->4 subdivisions of flagged faces (0: none).
         flag_pressure: A face is subdivided where the detection force per unit area at one of its
-            points exceeds this (units kappa_b / R^3).
+            points exceeds this (units kappa_b / R^3); at level l, 2^(l (alpha_detect - 1))
+            times this.
         taper: The outer fraction of r_c over which each pair's kernel is brought smoothly to
             zero (a C^2 quintic step, :func:`taper`); 0 drops pairs at r_c (the paper's
             truncation), and a pair entering the cutoff then brings its force at once.
@@ -407,7 +411,8 @@ class TangentPointContact:
                     pairs = self._pairs(pts)
                     _, gdet = self._kernel(pts, pairs, p.alpha_detect)
                     press = np.linalg.norm(gdet, axis=1) / np.maximum(pts.w, 1e-300)
-                    hot = pts.local & (press > p.flag_pressure)
+                    grade = 2.0 ** (level * (p.alpha_detect - 1.0))  # sheets 2^level closer
+                    hot = pts.local & (press > p.flag_pressure * grade)
                     flag = hot[pts.contrib_point].reshape(-1, 3).any(axis=1)
                 self.last_flags.append(flag)
                 final = not self.comm.allreduce(bool(flag.any()), op=MPI.LOR)

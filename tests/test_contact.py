@@ -379,3 +379,19 @@ def test_held_pairs_by_index_equal_the_pairs_matched_by_key():
     a, b = ct.evaluate(hold=held), ct.evaluate(hold=by_key)
     assert a.npairs == b.npairs == len(held.pair_keys)
     assert a.energy == b.energy and np.array_equal(a.node_grad, b.node_grad)
+
+
+def test_deeper_levels_flag_only_closer_sheets():
+    """Level l flags where the detection force is that of sheets flag_distance / 2^l apart: a
+    plate between flag_distance / 2 and flag_distance over a floor is split once at depth 2, a
+    plate closer than flag_distance / 2 twice."""
+    xi, flag_distance = 1e-5, 0.1
+    counts = {}
+    for gap in (0.07, 0.035):
+        mesh, _ = _plate_over_floor(24, gap)
+        for depth in (1, 2):
+            params = ContactParams(xi=xi, cutoff=0.2, depth=depth,
+                                   flag_pressure=flat_sheet_pressure(xi, 3.0, flag_distance))
+            counts[gap, depth] = TangentPointContact(mesh, params).evaluate().npoints
+    assert counts[0.07, 2] == counts[0.07, 1]
+    assert counts[0.035, 2] > counts[0.035, 1]
