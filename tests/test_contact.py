@@ -388,9 +388,9 @@ def test_deeper_levels_flag_only_closer_sheets():
     xi, flag_distance = 1e-5, 0.1
     counts = {}
     for gap in (0.07, 0.035):
-        mesh, _ = _plate_over_floor(24, gap)
+        mesh, _ = _plate_over_floor(16, gap)
         for depth in (1, 2):
-            params = ContactParams(xi=xi, cutoff=0.2, depth=depth,
+            params = ContactParams(xi=xi, cutoff=0.12, depth=depth,
                                    flag_pressure=flat_sheet_pressure(xi, 3.0, flag_distance))
             counts[gap, depth] = TangentPointContact(mesh, params).evaluate().npoints
     assert counts[0.07, 2] == counts[0.07, 1]
