@@ -54,7 +54,7 @@ def new_run(scene: str, **sets: object) -> list[str]:
 
 #: The reference configuration each case states in full, whatever the shipped scenes set
 #: (they run bdf2 and, for the collapse, error control, implicit contact, lagged LU and mesh
-#: maintenance, twice-subdivided contact faces): first-order Euler steps at the scene's dt,
+#: maintenance, contact faces subdivided up to twice): first-order Euler steps at the scene's dt,
 #: fresh LU, explicit contact on once-subdivided faces.
 REFERENCE = {"time__scheme": "euler", "time__tolerance": 0, "time__dt_min": 0}
 REFERENCE_COLLAPSE = {**REFERENCE, "contact__implicit": "false", "solver__linear": "lu",
