@@ -478,6 +478,11 @@ class MembraneSolver:
                 is then X + dt (v - v_hist), in the curvature row (:func:`forms.bending.
                 history_rhs`) and in the implicit load, F - dt H (v - v_hist).
         """
+        # petsc4py defers the destruction of parallel objects that Python has dropped (the
+        # matrices of the last solve: H, A + dt H, their sum) to a collective clean-up; without
+        # it each solve on 2 ranks kept its matrices (the 3230-vertex collapse: 12.3 GiB on one
+        # rank at step 433; docs/robustness.md, "Memory on several ranks")
+        PETSc.garbage_cleanup(self.comm)
         tick = time.perf_counter()
         self.update_curvature()
         self.update_pressure()
@@ -617,6 +622,13 @@ class MembraneSolver:
         H.assemble()
         return H
 
+    def _drop_sum(self) -> None:
+        """Destroy the operator of the last solve if it is an unassembled sum the KSP has just
+        let go of: a Python matrix that was an operator is not freed by dropping it, nor by
+        ``PETSc.garbage_cleanup`` (on 2 ranks, 4 MiB per lagged solve at 412 vertices)."""
+        if self._op is not None and self._op.getType() == PETSc.Mat.Type.PYTHON:
+            self._op.destroy()
+
     def _factor(self, op: PETSc.Mat) -> None:
         """LU of ``op`` (the symbolic analysis is reused while the pattern is that of Aaug),
         or the block preconditioner built from it (``linear = "iterative"``)."""
@@ -629,6 +641,7 @@ class MembraneSolver:
         else:
             if op is not self._pmat or op is not self._op:
                 self.ksp.setOperators(op, op)
+                self._drop_sum()
             self._op = self._pmat = op
             pc = self.ksp.getPC()
             pc.setReusePreconditioner(False)
@@ -654,6 +667,7 @@ class MembraneSolver:
         else:
             if op is not self._op:
                 self.ksp.setOperators(op, self._pmat)
+                self._drop_sum()
                 self._op = op
             self.ksp.getPC().setReusePreconditioner(True)
             if op.getType() == PETSc.Mat.Type.PYTHON:

@@ -90,3 +90,20 @@ def test_contact_independent_of_partition(tmp_path):
     for r in (s, p):
         assert int(r["held_npairs"]) == int(r["npairs"]) > int(r["fresh_npairs"])
         assert float(r["held_energy"]) == pytest.approx(float(s["energy"]), rel=1e-10)
+
+
+@pytest.mark.skipif(_mpiexec() is None, reason="no mpiexec next to the interpreter or on PATH")
+@pytest.mark.parametrize("linear", ["lu", "lagged"])
+def test_repeated_contact_solves_free_their_matrices_on_two_ranks(tmp_path, linear):
+    """Every solve with a contact stiffness makes new parallel matrices (H, A + dt H, their
+    unassembled sum); on two ranks petsc4py frees dropped ones only in a collective clean-up,
+    and an unassembled sum that was an operator not even then: the solver does both."""
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+    case = str(Path(__file__).parent / "mpi_memory_case.py")
+    r = subprocess.run([_mpiexec(), "-n", "2", sys.executable, case, str(tmp_path / "m.npy"),
+                        linear], capture_output=True, text=True, env=env, timeout=600)
+    assert r.returncode == 0, r.stderr
+    rss = np.load(tmp_path / "m.npy")  # (ranks, solves) in MiB
+    growth = rss[:, -1] - rss[:, 10]
+    # kept, the matrices of these 20 solves are 180-210 MiB per rank (lu), the sums 80 (lagged)
+    assert growth.max() < 30.0, rss
