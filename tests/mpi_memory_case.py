@@ -33,10 +33,10 @@ def main(out: str, linear: str = "lu", solves: int = 30) -> None:
     rng = np.random.default_rng(comm.rank)
     rss = []
     for _ in range(solves):
-        # a new pattern every solve, as contact pairs come and go: 2e5 entries coupling each
-        # owned node to random nodes of this rank, symmetric and diagonally dominant
+        # a new pattern every solve, as contact pairs come and go: 2e5 entries coupling owned
+        # nodes to nodes a few indices away (little fill), symmetric and diagonally dominant
         i = rng.integers(0, own, 20000)
-        j = rng.integers(0, own, 20000)
+        j = np.clip(i + rng.integers(-8, 9, i.size), 0, own - 1)
         r, c = rows[i].ravel(), rows[j].ravel()
         v = np.full(r.size, -1e-3)
         diag = np.concatenate([rows[i].ravel(), rows[j].ravel()])

@@ -105,5 +105,5 @@ def test_repeated_contact_solves_free_their_matrices_on_two_ranks(tmp_path, line
     assert r.returncode == 0, r.stderr
     rss = np.load(tmp_path / "m.npy")  # (ranks, solves) in MiB
     growth = rss[:, -1] - rss[:, 10]
-    # kept, the matrices of these 20 solves are 180-210 MiB per rank (lu), the sums 80 (lagged)
+    # kept, the matrices of these 20 solves are ~150 MiB per rank (lu), the sums ~55 (lagged)
     assert growth.max() < 30.0, rss
