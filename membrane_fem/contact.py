@@ -362,8 +362,9 @@ class TangentPointContact:
         c1 = alpha * ww * inv
         c3 = -2.0 * alpha * ww * (K_ij + K_ji) / r2
         if self.params.taper:  # K phi(r): grad = phi grad K + K phi'(r) d / r
-            phi, dphi, _ = taper(np.sqrt(r2), self.params.cutoff, self.params.taper)
-            c3 = phi * c3 + ww * (K_ij + K_ji) * dphi / np.sqrt(r2)
+            r = np.sqrt(r2)
+            phi, dphi, _ = taper(r, self.params.cutoff, self.params.taper)
+            c3 = phi * c3 + ww * (K_ij + K_ji) * dphi / r
             c1 = phi * c1
             ww = ww * phi
         energy = float(np.dot(ww, pts.owned[i] * K_ij + pts.owned[j] * K_ji))
@@ -547,7 +548,7 @@ def _hessian_coefficients(d: np.ndarray, nu: np.ndarray, alpha: float,
         return a, b, c, e
     r = np.sqrt(r2)
     phi, dphi, ddphi = taper(r, *tapered)
-    g_nu, g_d = alpha * inv * s * q, -2.0 * alpha * K / r2
+    g_nu, g_d = alpha * inv * s * q, e  # grad K = g_nu nu + g_d d
     return (phi * a, phi * b + dphi / r * g_nu,
             phi * c + 2.0 * dphi / r * g_d + K * (ddphi / r2 - dphi / (r2 * r)),
             phi * e + K * dphi / r)
@@ -620,7 +621,7 @@ def _psd_hessian(coef: np.ndarray, d: np.ndarray, nu: np.ndarray) -> np.ndarray:
 
 def _same_keys(a: np.ndarray | None, b: np.ndarray | None) -> bool:
     """The two point sets have the same keys in the same order."""
-    return a is not None and b is not None and a.shape == b.shape and np.array_equal(a, b)
+    return a is not None and b is not None and np.array_equal(a, b)
 
 
 def _power(x: np.ndarray, a: float) -> np.ndarray:
